@@ -1,0 +1,79 @@
+"""The ``pipeline`` command: argument parsing only; every command's work lives in ``pipeline.runs``.
+
+Bad input raises :class:`~pipeline.errors.DataError`; it is printed as one line ``error: <path>: <problem>``
+and the exit code is 2 (``--debug`` shows the traceback instead).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+from typing import Optional, Sequence
+
+from pipeline import __version__
+from pipeline.errors import DataError
+
+GROUPS = {
+    "data": "inspect and generate KITTI-layout data (check, synth)",
+    "run": "run an experiment end to end (completion, detection, slam, ablations)",
+    "train": "train a model (completion, detection)",
+    "eval": "score predictions with the official KITTI metrics (depth, detection, odometry)",
+    "compare": "compare finished runs side by side",
+    "bench": "measure speed figures into results/bench.json",
+    "slam": "SLAM tools (vocabulary building)",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full parser: one sub-command group per entry of ``GROUPS``, filled by ``pipeline.runs`` modules."""
+    parser = argparse.ArgumentParser(
+        prog="pipeline",
+        description="DenseLiDAR depth completion and its downstream experiments on KITTI layouts. "
+        "Every run command works on the embedded synthetic world by default and on a real KITTI tree "
+        "given with --data PATH.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks instead of one-line errors")
+    top = parser.add_subparsers(dest="group", metavar="GROUP")
+    groups = {}
+    for name, help_text in GROUPS.items():
+        p = top.add_parser(name, help=help_text, description=help_text)
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+        groups[name] = p.add_subparsers(dest="command", metavar="COMMAND")
+        p.set_defaults(_group_parser=p)
+    import pipeline.runs as runs_pkg
+
+    for mod in sorted(pkgutil.iter_modules(runs_pkg.__path__), key=lambda m: m.name):
+        module = importlib.import_module(f"pipeline.runs.{mod.name}")
+        register = getattr(module, "register", None)
+        if register is not None:
+            register(groups)
+    return parser
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "group", None):
+        parser.print_help()
+        return 0
+    func = getattr(args, "func", None)
+    if func is None:
+        args._group_parser.print_help()
+        return 0
+    try:
+        return int(func(args) or 0)
+    except DataError as e:
+        if args.debug:
+            raise
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
