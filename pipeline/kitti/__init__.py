@@ -1,0 +1,1 @@
+"""The ground floor: everything that touches KITTI files (readers, writers, calibration, geometry, layouts)."""
