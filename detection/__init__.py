@@ -1,0 +1,1 @@
+"""F-PointNet 3D detection on frustum point sets (sparse, dense, post-processed dense)."""

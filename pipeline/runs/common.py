@@ -1,0 +1,67 @@
+"""Arguments and data resolution shared by the ``pipeline run|train`` commands.
+
+Every run command takes ``--data PATH`` (default: the embedded synthetic world, rendered on first use) and
+``--out DIR`` (default ``results/``), ``--config FILE`` with ``--set key=value`` overrides, and, for per-frame
+work, ``--workers N`` and ``--shard i/N``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional
+
+from pipeline.kitti.layouts import LayoutKind, find_layout
+from pipeline.stages import add_frame_args
+
+DEFAULT_OUT = Path("results")
+EMBEDDED = "embedded"
+
+
+def embedded_root(preset: str = "default", seed: int = 0) -> Path:
+    """Folder of the embedded synthetic world (``$DENSELIDAR_DATA_DIR`` or ``data/synth``)."""
+    base = Path(os.environ.get("DENSELIDAR_DATA_DIR", "data/synth"))
+    return base / f"{preset}-seed{seed}"
+
+
+def add_run_args(parser: argparse.ArgumentParser, per_frame: bool = True) -> None:
+    """Add the common run arguments to ``parser``."""
+    parser.add_argument("--data", default=None, metavar="PATH",
+                        help="KITTI tree (a layout or a root holding object/, depth_completion/, odometry/); "
+                        "default: the embedded synthetic world, rendered on first use")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR", help="output folder (default results/)")
+    parser.add_argument("--config", type=Path, default=None, metavar="FILE", help="experiment YAML (configs/)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config value, e.g. --set completion.rectify_threshold_m=0.5 (repeatable)")
+    if per_frame:
+        add_frame_args(parser)
+
+
+@dataclass(frozen=True)
+class DataSource:
+    """Where a run's data comes from: the layout folder and a label for reports."""
+
+    root: Path
+    label: str
+
+    @property
+    def is_synthetic(self) -> bool:
+        return self.label.startswith("synthetic")
+
+
+def resolve_data(data: Optional[str], kind: LayoutKind, preset: str = "default", seed: int = 0,
+                 workers: int = 1) -> DataSource:
+    """The ``kind`` layout folder for ``--data`` (None: the embedded world, rendered if absent)."""
+    if data is not None and data != EMBEDDED:
+        root = find_layout(Path(data), kind)
+        label = f"KITTI-layout data at {Path(data).resolve()}"
+        marker = Path(data) / "SYNTHETIC.md"
+        if marker.is_file() or (root.parent / "SYNTHETIC.md").is_file():
+            label = f"synthetic world at {Path(data).resolve()}"
+        return DataSource(root, label)
+    from pipeline.synth import ensure_world
+
+    world = ensure_world(embedded_root(preset, seed), preset=preset, seed=seed, workers=workers)
+    return DataSource(find_layout(world, kind), f"synthetic world (preset {preset}, seed {seed})")

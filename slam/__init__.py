@@ -1,0 +1,1 @@
+"""ORB-SLAM RGB-D / stereo / monocular runs on KITTI odometry sequences."""
