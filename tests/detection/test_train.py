@@ -1,0 +1,110 @@
+"""Training: augmentation keeps points and box consistent, checkpoints load with weights_only, resume."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from detection.boxes import box_corners_torch, class_to_angle, class_to_size
+from detection.frustum import FrustumSet
+from detection.train import FrustumDataset, TrainConfig, load_model, read_checkpoint, train
+from pipeline.errors import DataError
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def _labelled_set(rng, f=24, n=64) -> FrustumSet:
+    """Frustums straight ahead (rot_angle 0) with a box at 10-30 m and points: half on the box, half behind."""
+    types = np.array(["Car", "Pedestrian", "Cyclist"] * (f // 3), "<U16")
+    hwl = np.array([[1.5, 1.6, 3.9], [1.75, 0.66, 0.84], [1.74, 0.6, 1.76]])[np.arange(f) % 3]
+    loc = np.stack([rng.uniform(-1, 1, f), np.full(f, 1.6), rng.uniform(10, 30, f)], axis=1)
+    ry = rng.uniform(-np.pi, np.pi, f)
+    pts = np.zeros((f, n, 4), np.float32)
+    lab = np.zeros((f, n), np.uint8)
+    for i in range(f):
+        c = loc[i] - [0, hwl[i, 0] / 2, 0]
+        pts[i, : n // 2, :3] = c + rng.uniform(-0.3, 0.3, (n // 2, 3))
+        pts[i, n // 2:, :3] = c + [0, 0, 8] + rng.uniform(-2, 2, (n - n // 2, 3))
+        lab[i, : n // 2] = 1
+    box3d = np.concatenate([hwl, loc, ry[:, None]], axis=1)
+    return FrustumSet(np.arange(f), types, np.tile([100.0, 100, 200, 200], (f, 1)), np.zeros(f), pts,
+                      np.ones((f, n), bool), lab, np.ones(f), box3d, np.full(f, n))
+
+
+def _corners(item):
+    heading = class_to_angle(np.array([item["heading_class"]]), np.array([item["heading_residual"]]))
+    size = class_to_size(np.array([item["size_class"]]), item["size_residual"][None])
+    return box_corners_torch(torch.tensor(item["center"][None], dtype=torch.float64),
+                             torch.tensor(heading), torch.tensor(size)).numpy()[0]
+
+
+def test_flip_and_shift_keep_box_and_points_together(rng):
+    fs = _labelled_set(rng)
+    cfg = TrainConfig(n_points=64, flip=True, shift=True)
+    plain = FrustumDataset(fs, augment=False, cfg=cfg)
+    aug = FrustumDataset(fs, augment=True, cfg=cfg)
+    flipped = 0
+    for i in range(len(fs)):
+        a, b = plain[i], aug[i]
+        dz = b["center"][2] - a["center"][2]
+        assert abs(dz) <= 0.2 * np.hypot(a["center"][0], a["center"][2]) + 1e-5
+        sign = np.sign(b["center"][0] * a["center"][0]) if abs(a["center"][0]) > 1e-3 else 1.0
+        mirror = np.array([sign, 1, 1])
+        flipped += sign < 0
+        np.testing.assert_allclose(b["points"][:, :3], a["points"][:, :3] * mirror + [0, 0, dz], atol=1e-4)
+        # the augmented box is the mirrored / shifted box: same corner set
+        want = _corners(a) * mirror + [0, 0, dz]
+        got = _corners(b)
+        d = np.linalg.norm(got[:, None, :] - want[None, :, :], axis=2).min(axis=1)
+        assert np.all(d < 1e-4)
+    assert 0 < flipped < len(fs)
+
+
+def test_training_checkpoints_and_resume(tmp_path, rng):
+    fs = _labelled_set(rng)
+    cfg = TrainConfig(width=0.25, n_points=64, n_object_points=32, epochs=2, batch_size=8, decay_every=1)
+    r = train(fs, cfg, tmp_path)
+    assert r.epochs_run == 2 and [h["epoch"] for h in r.history] == [0, 1]
+    assert r.history[1]["lr"] == pytest.approx(5e-4)
+    meta = read_checkpoint(tmp_path / "last.pt")["meta"]  # torch.load(weights_only=True) inside
+    assert meta["epoch"] == 1 and meta["classes"] == ["Car", "Pedestrian", "Cyclist"]
+    assert meta["model_config"]["width"] == 0.25
+    model, _ = load_model(tmp_path / "last.pt")
+    assert not model.training
+    for k, v in model.state_dict().items():
+        torch.testing.assert_close(v, r.model.state_dict()[k])
+    r2 = train(fs, TrainConfig(width=0.25, n_points=64, n_object_points=32, epochs=3, batch_size=8,
+                               decay_every=1), tmp_path)
+    assert r2.epochs_run == 1 and [h["epoch"] for h in r2.history] == [0, 1, 2]
+    assert r2.history[0] == r.history[0]
+
+
+def test_bad_checkpoints_and_inputs(tmp_path, rng):
+    with pytest.raises(DataError, match="not found"):
+        read_checkpoint(tmp_path / "none.pt")
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"garbage")
+    with pytest.raises(DataError) as e:
+        read_checkpoint(junk)
+    assert e.value.path == str(junk)
+    other = tmp_path / "other.pt"
+    torch.save({"model": {}, "meta": {"kind": "dcu"}}, other)
+    with pytest.raises(DataError, match="F-PointNet"):
+        read_checkpoint(other)
+    fs = _labelled_set(rng, f=6)
+    cars = fs.select(fs.types == "Car")
+    cfg = TrainConfig(width=0.25, n_points=64, n_object_points=32, epochs=1, batch_size=2, classes=("Car",))
+    train(cars, cfg, tmp_path / "car")
+    with pytest.raises(DataError, match="Pedestrian"):
+        load_model(tmp_path / "car" / "last.pt")  # a checkpoint lacking classes
+    with pytest.raises(DataError, match="points"):
+        train(fs, TrainConfig(n_points=1024, epochs=1))
+    with pytest.raises(DataError):
+        train(fs.select(np.zeros(6, bool)), TrainConfig(n_points=64, epochs=1))
