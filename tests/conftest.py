@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pipeline.kitti import calib, files
+
 REPO = Path(__file__).resolve().parents[1]
 KITTI_SAMPLES = (REPO / ".." / "shared" / "kitti-samples").resolve()
 
@@ -22,3 +24,41 @@ def kitti_samples() -> Path:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(0)
+
+
+def scene_depth(h: int, w: int, shift: int) -> np.ndarray:
+    """A ground plane rising to a far wall, with a near box whose position moves with ``shift`` [m]."""
+    v = np.arange(h)[:, None].repeat(w, 1).astype(np.float32)
+    ground = np.clip(2.0 * h / np.maximum(v - h * 0.3, 1.0), 0, 60.0)
+    d = np.where(v > h * 0.3, ground, 60.0).astype(np.float32)
+    c0 = 20 + 7 * shift
+    d[h // 3 : h - 6, c0 : c0 + 24] = 8.0
+    return d
+
+
+@pytest.fixture
+def depth_tree(tmp_path):
+    """``val`` and ``train`` drives of 64x120 frames: dense truth, 40%-dense GT, 8%-dense sparse, RGB."""
+    rng = np.random.default_rng(0)
+    h, w = 64, 120
+    for split, n in (("train", 4), ("val", 2)):
+        drive = tmp_path / split / "2011_09_26_drive_0001_sync"
+        for i in range(n):
+            name = f"{i:010d}"
+            d = scene_depth(h, w, i)
+            gt = d * (rng.uniform(size=d.shape) < 0.4)
+            sp = d * (rng.uniform(size=d.shape) < 0.08)
+            rgb = np.clip(255 * (d[..., None] / 60.0) + rng.integers(0, 30, (h, w, 3)), 0, 255).astype(np.uint8)
+            files.write_depth_png(drive / "proj_depth" / "velodyne_raw" / "image_02" / f"{name}.png", sp)
+            files.write_depth_png(drive / "proj_depth" / "groundtruth" / "image_02" / f"{name}.png", gt)
+            files.write_depth_png(drive / "proj_depth" / "dense" / "image_02" / f"{name}.png", d)
+            files.write_image(drive / "image_02" / "data" / f"{name}.png", rgb)
+        calib.write_raw_calib(drive / "calib_cam_to_cam.txt", drive / "calib_velo_to_cam.txt", small_calib(), (w, h))
+    return tmp_path
+
+
+def small_calib() -> "calib.Calib":
+    """A 120x64 pin-hole rig (fx 60 px) with KITTI's axes: Velodyne x forward = camera z, 0.1 m apart."""
+    P = np.array([[60.0, 0, 60, 0], [0, 60.0, 32, 0], [0, 0, 1, 0]])
+    tr = np.array([[0, -1.0, 0, 0], [0, 0, -1.0, -0.08], [1.0, 0, 0, -0.27]])
+    return calib.Calib(P=(P, P, P, P), R0_rect=np.eye(3), Tr_velo_to_cam=tr)

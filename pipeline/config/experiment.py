@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Optional
 
+from pipeline.config.completion import CompletionConfig
+
 
 @dataclass(frozen=True)
 class DataConfig:
@@ -43,3 +45,4 @@ class ExperimentConfig:
     name: str = "experiment"
     data: DataConfig = field(default_factory=DataConfig)
     run: RunConfig = field(default_factory=RunConfig)
+    completion: CompletionConfig = field(default_factory=CompletionConfig)

@@ -1,0 +1,50 @@
+"""Config section ``completion``: the DenseLiDAR model, its training and post-processing."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, Optional
+
+from pipeline.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class CompletionConfig:
+    """DenseLiDAR depth completion.
+
+    Model: ``width`` scales every channel count of the DCU (1.0 = the paper's ~48 M parameters). Ablation
+    switches: ``rectification`` (feed rectified instead of raw sparse depth), ``structural_loss`` (add
+    L_grad + L_SSIM against the pseudo GT, weight ``loss_lambda``), ``residual`` (predict a residual on the
+    pseudo depth instead of depth). Training follows the paper: crops ``crop_w`` x ``crop_h`` below the top
+    ``top_crop`` rows, horizontal flips, Adam ``lr`` halved every ``lr_step_epochs`` after ``lr_hold_epochs``.
+    Post-processing drops predictions farther than a threshold from the pseudo depth (``pp_mode``).
+    """
+
+    width: float = field(default=0.25, metadata={"gt": 0, "max": 4})
+    rectification: bool = True
+    structural_loss: bool = True
+    residual: bool = True
+    rectify_threshold_m: float = field(default=1.0, metadata={"gt": 0})
+    loss_lambda: float = field(default=1.0, metadata={"min": 0})
+    crop_h: int = field(default=256, metadata={"min": 16})
+    crop_w: int = field(default=512, metadata={"min": 16})
+    top_crop: int = field(default=100, metadata={"min": 0})
+    batch_size: int = field(default=12, metadata={"min": 1})
+    epochs: int = field(default=25, metadata={"min": 1})
+    lr: float = field(default=1e-3, metadata={"gt": 0})
+    lr_hold_epochs: int = field(default=10, metadata={"min": 0})
+    lr_step_epochs: int = field(default=5, metadata={"min": 1})
+    max_train_frames: Optional[int] = field(default=None, metadata={"min": 1})
+    loader_workers: int = field(default=0, metadata={"min": 0})
+    device: str = "auto"
+    weights: Optional[str] = None
+    pp_mode: Literal["dynamic", "global", "none"] = "dynamic"
+    pp_threshold_m: float = field(default=1.0, metadata={"gt": 0})
+
+    def validate(self, prefix: str) -> None:
+        key = (prefix + "." if prefix else "")
+        for name in ("crop_h", "crop_w"):
+            if getattr(self, name) % 16:
+                raise ConfigError(f"must be divisible by 16, got {getattr(self, name)}", key + name)
+        if self.device not in ("auto", "cpu", "cuda") and not self.device.startswith("cuda:"):
+            raise ConfigError(f"must be auto, cpu, cuda or cuda:N, got {self.device!r}", key + "device")

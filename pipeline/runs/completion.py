@@ -1,0 +1,308 @@
+"""``pipeline train completion`` and ``pipeline run completion``: DenseLiDAR on a depth-completion tree.
+
+``run completion`` predicts every frame of a split (dense and dense + post-processing), writes the
+predictions as KITTI depth PNGs named like the GT (``<out>/completion/<split>/pred/{dense,dense_pp}/`` +
+the GT's path below the split folder), scores pseudo depth, dense and dense + PP, and writes
+``summary.json``, ``summary.md`` and figures. Scoring (per frame, then averaged over frames):
+
+- ``rmse_mm``, ``mae_mm``, ``irmse_per_km``, ``imae_per_km``: the KITTI devkit metrics against GT, with the
+  devkit's hole filling for ``pseudo`` and ``dense``; ``dense_pp`` is scored on the pixels it keeps (filling
+  would put the removed pixels back), as the paper's post-processing table, with ``gt_kept_pct``;
+- ``rmse_gt_plus_mm`` and ``rmse_edge_mm``: the paper's metrics against GT+ (GT + rectified sparse);
+- ``density``: share of image pixels with a value; ``fps``: frames per second of the whole method
+  (pseudo depth, rectification, network, post-processing) on this machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from pipeline.config import ExperimentConfig, load_config
+from pipeline.errors import DataError
+from pipeline.fsutil import write_text_atomic
+from pipeline.runs.common import DataSource, add_run_args, resolve_data
+
+METHODS = ("pseudo", "dense", "dense_pp")
+DEFAULT_WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "completion_default.pt"
+PAPER_VAL = {  # paper Table 3, DenseLiDAR on KITTI val (mm); for the side-by-side in summary.md
+    "rmse_mm": 795.97, "rmse_gt_plus_mm": 1335.20, "rmse_edge_mm": 2171.76}
+
+
+def register(groups) -> None:
+    t = groups["train"].add_parser("completion", help="train the DenseLiDAR unit on a depth-completion tree",
+                                   description="Train on the train split (paper schedule; see configs/).")
+    add_run_args(t, per_frame=False)
+    t.add_argument("--seed", type=int, default=None, help="random seed (default: run.seed of the config)")
+    t.add_argument("--name", default=None, help="run name (default: the config's name)")
+    t.set_defaults(func=run_train)
+
+    r = groups["run"].add_parser("completion", help="predict a split, score it, write tables and figures")
+    add_run_args(r)
+    r.add_argument("--split", default="val", help="split of the depth-completion tree (default val)")
+    r.add_argument("--weights", type=Path, default=None, help="checkpoint (default: the shipped weights)")
+    r.add_argument("--max-frames", type=int, default=None, help="only the first N frames (quick looks)")
+    r.add_argument("--export-clouds", action="store_true", help="write each frame's cloud (dense / dense_pp) as .ply")
+    r.set_defaults(func=run_predict)
+
+
+def experiment_config(args: argparse.Namespace) -> ExperimentConfig:
+    return load_config(ExperimentConfig, args.config, args.overrides)
+
+
+def data_for(args: argparse.Namespace, cfg: ExperimentConfig) -> DataSource:
+    return resolve_data(args.data or cfg.data.root, "depth_completion", cfg.data.synth_preset, cfg.data.synth_seed,
+                        getattr(args, "workers", 1))
+
+
+# ----------------------------------------------------------------------------------------- training
+def run_train(args: argparse.Namespace) -> int:
+    from pipeline.completion.train import train_completion
+    from pipeline.kitti.layouts import DepthCompletionLayout
+    from pipeline.stages import Stage, run_stage, setup_run_log
+
+    cfg = experiment_config(args)
+    seed = cfg.run.seed if args.seed is None else args.seed
+    src = data_for(args, cfg)
+    frames = DepthCompletionLayout(src.root).frames("train")
+    name = args.name or cfg.name
+    out = args.out / "completion" / "train" / name
+    log_path = setup_run_log(out)
+    stage = Stage("train-completion", out, cfg.completion, inputs=[src.root / "train"], extra={"seed": seed})
+
+    def work(out_dir: Path) -> dict:
+        res = train_completion(frames, cfg.completion, out_dir, seed=seed, data_label=src.label,
+                               progress=lambda m: print(m, flush=True))
+        return {"weights": str(res.weights), "final_loss": res.final_loss, "parameters": res.parameters,
+                "seconds": res.seconds, "frames": len(frames), "data": src.label}
+
+    from pipeline.stages import is_finished
+    from pipeline.torchutil import dist_env
+
+    if not dist_env().is_main:  # under torchrun: rank 0 owns the manifest, the others only train
+        if not is_finished(stage):
+            work(out)
+        return 0
+    m = run_stage(stage, work)
+    print(f"weights: {m['results']['weights']} (log {log_path})")
+    return 0
+
+
+# ----------------------------------------------------------------------------------------- prediction
+_COMPLETER = {}
+
+
+def _completer(weights: str, device: str):
+    from pipeline.completion.infer import Completer
+
+    key = (weights, device)
+    if key not in _COMPLETER:
+        _COMPLETER.clear()
+        _COMPLETER[key] = Completer.from_checkpoint(weights, device=device)
+    return _COMPLETER[key]
+
+
+def score_frame(gt: np.ndarray, rectified: np.ndarray, pseudo: np.ndarray, pseudo_gt_m: np.ndarray,
+                preds: dict[str, np.ndarray], seconds: dict[str, float]) -> dict[str, dict[str, float]]:
+    """Per-method metrics of one frame (see the module docstring); all inputs (H, W) [m]."""
+    from pipeline.completion.rectify import gt_plus
+    from pipeline.eval.depth import density, depth_errors, rmse_edge, rmse_gt_plus
+
+    gtp = gt_plus(gt, rectified)
+    out = {}
+    for name, pred in preds.items():
+        if name == "dense_pp":
+            kept = (pred > 0) & (gt > 0)
+            e = depth_errors(np.where(kept, pred, 0), np.where(kept, gt, 0), fill=False) if kept.any() else None
+            rep = e.as_report() if e else {k: float("nan") for k in ("rmse_mm", "mae_mm", "irmse_per_km", "imae_per_km")}
+            rep["gt_kept_pct"] = 100.0 * float(kept.sum()) / max(int((gt > 0).sum()), 1)
+        else:
+            rep = depth_errors(pred, gt, fill=True).as_report()
+        rep["rmse_gt_plus_mm"] = 1e3 * rmse_gt_plus(pred, gtp)
+        rep["rmse_edge_mm"] = 1e3 * rmse_edge(pred, gtp, pseudo_gt_m)
+        rep["density"] = density(pred)
+        rep["fps"] = 1.0 / max(seconds[name], 1e-9)
+        out[name] = rep
+    return out
+
+
+@dataclass(frozen=True)
+class PredictJob:
+    """What a worker needs to predict one frame (picklable)."""
+
+    weights: str
+    device: str
+    pred_root: str
+    frames_root: str
+    export_clouds: bool
+    pp_mode: str
+    pp_threshold_m: float
+
+
+def pp_threshold(mode: str, threshold_m: float):
+    return {"dynamic": "dynamic", "global": threshold_m, "none": None}[mode]
+
+
+def predict_frame(job: PredictJob, item: tuple[str, object]) -> dict:
+    """Predict, write and score one frame; the per-frame JSON written last marks it done."""
+    from pipeline.completion.dataset import load_frame, prepare_inputs
+    from pipeline.completion.postprocess import postprocess
+    from pipeline.completion.rectify import rectify
+    from pipeline.kitti.files import write_depth_png
+
+    rel, frame = item
+    comp = _completer(job.weights, job.device)
+    rgb, sparse, gt = load_frame(frame)
+    if gt is None:
+        raise DataError("frame has no ground truth to score", frame.sparse)
+    t0 = time.perf_counter()
+    inputs = prepare_inputs(rgb, sparse, gt, rectification=comp.rectification,
+                            rectify_threshold_m=comp.rectify_threshold_m)
+    t_prep = time.perf_counter() - t0
+    dense, t_net = comp.predict(inputs)
+    t1 = time.perf_counter()
+    dense_pp = postprocess(dense, inputs.pseudo, pp_threshold(job.pp_mode, job.pp_threshold_m))
+    t_pp = time.perf_counter() - t1
+    rect_for_gtp = inputs.sparse_in if comp.rectification else rectify(sparse, inputs.pseudo, comp.rectify_threshold_m)
+    seconds = {"pseudo": t_prep, "dense": t_prep + t_net, "dense_pp": t_prep + t_net + t_pp}
+    metrics = score_frame(gt, rect_for_gtp, inputs.pseudo, inputs.pseudo_gt,
+                          {"pseudo": inputs.pseudo, "dense": dense, "dense_pp": dense_pp}, seconds)
+    root = Path(job.pred_root)
+    write_depth_png(root / "dense" / rel, dense)
+    write_depth_png(root / "dense_pp" / rel, dense_pp)
+    if job.export_clouds:
+        _export_clouds(root, rel, frame, dense, dense_pp)
+    write_text_atomic(root / "frames" / (rel.replace("/", "__") + ".json"), json.dumps(metrics))
+    return metrics
+
+
+def _export_clouds(root: Path, rel: str, frame, dense: np.ndarray, dense_pp: np.ndarray) -> None:
+    import open3d as o3d
+
+    from pipeline.fsutil import atomic_path
+    from pipeline.kitti.calib import read_raw_calib
+    from pipeline.kitti.geometry import depth_map_to_rect
+
+    if frame.calib is None:
+        raise DataError("--export-clouds needs the raw calibration of the drive", frame.sparse)
+    calib = read_raw_calib(*frame.calib)
+    for name, d in (("dense", dense), ("dense_pp", dense_pp)):
+        pts, _ = depth_map_to_rect(d, calib.P[2])
+        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+        path = root / "clouds" / name / (Path(rel).with_suffix(".ply"))
+        with atomic_path(path) as tmp:
+            if not o3d.io.write_point_cloud(str(tmp), pc):
+                raise DataError("open3d could not write the point cloud", path)
+
+
+def frame_items(root: Path, split: str) -> list[tuple[str, object]]:
+    """(relative GT path below the split folder, DepthFrame) for the frames of ``split`` that have GT."""
+    from pipeline.kitti.layouts import DepthCompletionLayout
+
+    frames = DepthCompletionLayout(root).frames(split)
+    items = [(str(f.groundtruth.relative_to(root / split)), f) for f in frames if f.groundtruth is not None]
+    if not items:
+        raise DataError(f"no frames with ground truth in split {split!r}", root / split)
+    return items
+
+
+def summarise(per_frame: list[dict], methods=METHODS) -> dict[str, dict[str, float]]:
+    """Mean over frames of every per-method metric (NaN-aware for frames where a metric is undefined)."""
+    out = {}
+    for m in methods:
+        keys = per_frame[0][m].keys()
+        out[m] = {k: float(np.nanmean([f[m][k] for f in per_frame])) for k in keys}
+    return out
+
+
+def markdown_table(summary: dict, data_label: str, paper: Optional[dict] = None) -> str:
+    cols = ("rmse_mm", "mae_mm", "irmse_per_km", "imae_per_km", "rmse_gt_plus_mm", "rmse_edge_mm", "density", "fps")
+    lines = [f"Data: {data_label}", "",
+             "| method | " + " | ".join(cols) + " |", "|---" * (len(cols) + 1) + "|"]
+    for m, vals in summary.items():
+        cells = [f"{vals[c]:.4g}" if c in vals else "-" for c in cols]
+        lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    if paper:
+        lines.append("| paper: DenseLiDAR, KITTI val (Table 3) | " + " | ".join(
+            f"{paper[c]:.2f}" if c in paper else "-" for c in cols) + " |")
+    if "dense_pp" in summary and "gt_kept_pct" in summary["dense_pp"]:
+        lines += ["", f"dense_pp is scored on the pixels it keeps: {summary['dense_pp']['gt_kept_pct']:.2f}% of the GT "
+                  "pixels (no hole filling)."]
+    return "\n".join(lines) + "\n"
+
+
+def write_figures(out: Path, item: tuple[str, object], job: PredictJob) -> None:
+    from pipeline.completion.dataset import load_frame, prepare_inputs
+    from pipeline.completion.postprocess import postprocess
+    from pipeline.viz import save_depth_panels
+
+    rel, frame = item
+    comp = _completer(job.weights, job.device)
+    rgb, sparse, gt = load_frame(frame)
+    inputs = prepare_inputs(rgb, sparse, gt, rectification=comp.rectification,
+                            rectify_threshold_m=comp.rectify_threshold_m)
+    dense, _ = comp.predict(inputs)
+    pp = postprocess(dense, inputs.pseudo, pp_threshold(job.pp_mode, job.pp_threshold_m))
+    err = np.where(gt > 0, dense - gt, np.nan)
+    save_depth_panels(out / "figures" / "depth_maps.png", [
+        ("RGB", rgb, "rgb"), ("sparse LiDAR", sparse, "depth"), ("pseudo depth (IP-Basic)", inputs.pseudo, "depth"),
+        ("DenseLiDAR prediction", dense, "depth"), ("prediction after post-processing", pp, "depth"),
+        ("prediction - GT [m] (GT pixels only)", err, "error")], title=f"{frame.name}")
+    if frame.calib is not None:
+        from pipeline.kitti.calib import read_raw_calib
+        from pipeline.kitti.geometry import depth_map_to_rect
+        from pipeline.viz import save_bev_clouds
+
+        P2 = read_raw_calib(*frame.calib).P[2]
+        save_bev_clouds(out / "figures" / "clouds_before_after_pp.png",
+                        [("dense", depth_map_to_rect(dense, P2)[0]), ("dense + PP", depth_map_to_rect(pp, P2)[0])],
+                        title=f"{frame.name}: bird's-eye view before / after post-processing")
+
+
+def run_predict(args: argparse.Namespace) -> int:
+    from pipeline.stages import map_frames, setup_run_log
+
+    cfg = experiment_config(args)
+    src = data_for(args, cfg)
+    weights = args.weights or (Path(cfg.completion.weights) if cfg.completion.weights else DEFAULT_WEIGHTS)
+    if not Path(weights).is_file():
+        raise DataError("weights not found (train with `pipeline train completion` or pass --weights)", weights)
+    out = args.out / "completion" / args.split
+    setup_run_log(out)
+    items = frame_items(src.root, args.split)[: args.max_frames]
+    job = PredictJob(str(weights), cfg.completion.device, str(out / "pred"), str(src.root), args.export_clouds,
+                     cfg.completion.pp_mode, cfg.completion.pp_threshold_m)
+    stamp = out / "pred" / "weights.json"
+    ident = {"weights": str(Path(weights).resolve()), "mtime_ns": Path(weights).stat().st_mtime_ns,
+             "pp": [job.pp_mode, job.pp_threshold_m]}
+    if stamp.is_file() and json.loads(stamp.read_text()) != ident:
+        import shutil
+
+        shutil.rmtree(out / "pred")  # other weights or PP settings: the cached frames are stale
+    write_text_atomic(stamp, json.dumps(ident))
+
+    def frame_json(it) -> Path:
+        return out / "pred" / "frames" / (it[0].replace("/", "__") + ".json")
+
+    map_frames(partial(predict_frame, job), items, workers=args.workers, shard=args.shard,
+               done=lambda it: frame_json(it).is_file(), desc=f"completion {args.split}")
+    missing = [it for it in items if not frame_json(it).is_file()]
+    if missing:
+        print(f"shard {args.shard} done; {len(missing)} frames of other shards still to predict")
+        return 0
+    per_frame = [json.loads(frame_json(it).read_text()) for it in items]
+    summary = {"data": src.label, "split": args.split, "frames": len(items), "weights": str(weights),
+               "methods": summarise(per_frame)}
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    write_text_atomic(out / "summary.md", markdown_table(summary["methods"], src.label, PAPER_VAL))
+    write_figures(out, items[0], job)
+    print(markdown_table(summary["methods"], src.label, PAPER_VAL))
+    print(f"summary: {out / 'summary.json'}")
+    return 0

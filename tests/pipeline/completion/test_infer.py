@@ -1,0 +1,42 @@
+"""Inference on full frames of any size; checkpoints of another width are refused."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from pipeline.completion.dataset import load_frame
+from pipeline.completion.infer import Completer
+from pipeline.completion.model import DCU
+from pipeline.errors import DataError
+from pipeline.kitti.layouts import DepthCompletionLayout
+from pipeline.torchutil import save_checkpoint
+
+
+def write_zero_residual(path, width=0.05):
+    m = DCU(width=width)  # residual head starts at zero: prediction == pseudo depth
+    save_checkpoint(path, m, {**m.hparams, "rectification": True, "rectify_threshold_m": 1.0})
+
+
+def test_zero_residual_returns_pseudo_on_odd_sizes(depth_tree, tmp_path):
+    torch.set_num_threads(1)
+    write_zero_residual(tmp_path / "m.pt")
+    comp = Completer.from_checkpoint(tmp_path / "m.pt", device="cpu")
+    frame = DepthCompletionLayout(depth_tree).frames("val")[0]
+    rgb, sparse, gt = load_frame(frame)
+    assert sparse.shape == (64, 120)  # 120 is not a multiple of 16: padded and cropped back
+    res = comp(rgb, sparse, gt)
+    assert res.dense.shape == sparse.shape and res.dense.dtype == np.float32
+    np.testing.assert_allclose(res.dense, res.inputs.pseudo, atol=1e-4)
+    # post-processing against the pseudo depth keeps every pixel of a prediction equal to it
+    np.testing.assert_array_equal(res.dense_pp > 0, res.inputs.pseudo > 0)
+    # rectified input never gains pixels
+    assert (res.inputs.sparse_in > 0).sum() <= (sparse > 0).sum()
+
+
+def test_other_width_refused(tmp_path):
+    write_zero_residual(tmp_path / "m.pt", width=0.05)
+    with pytest.raises(DataError, match="width") as e:
+        Completer.from_checkpoint(tmp_path / "m.pt", width=0.25)
+    assert e.value.path == str(tmp_path / "m.pt")
