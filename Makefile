@@ -35,9 +35,10 @@ lint: install
 test: install lint
 	OMP_NUM_THREADS=2 $(PY) -m pytest -q
 
+# The main job: F-PointNet on sparse LiDAR vs DenseLiDAR depth (with and without post-processing), KITTI AP_3D
+# (R40), on the embedded synthetic world (rendered on first use into data/synth/) with the shipped weights.
 run: install
-	$(VENV)/bin/pipeline data synth --out data/synth --preset default
-	$(VENV)/bin/pipeline data check data/synth
+	$(VENV)/bin/pipeline run detection --split val --workers 2
 
 bench: install
 	mkdir -p results

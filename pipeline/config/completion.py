@@ -20,7 +20,7 @@ class CompletionConfig:
     Post-processing drops predictions farther than a threshold from the pseudo depth (``pp_mode``).
     """
 
-    width: float = field(default=0.25, metadata={"gt": 0, "max": 4})
+    width: float = field(default=0.125, metadata={"gt": 0, "max": 4})
     rectification: bool = True
     structural_loss: bool = True
     residual: bool = True
