@@ -1,0 +1,39 @@
+"""``pipeline data synth``: render the synthetic world into KITTI object, depth-completion and odometry trees."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(groups) -> None:
+    p = groups["data"].add_parser(
+        "synth", help="render the synthetic world into KITTI layouts (object, depth completion, odometry)",
+        description="Ray-cast a procedural street world (open3d RaycastingScene, CPU) into the files KITTI ships: "
+        "object/ (with SIMULATED 2D detections), depth_completion/ (sparse, semi-dense and dense depth) and "
+        "odometry/. The run writes into OUT.partial and renames it to OUT when complete; a killed run resumes.")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--preset", default="default", choices=["tiny", "default", "large"],
+                   help="how much to render (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="world seed; one seed gives identical files (default 0)")
+    p.add_argument("--trajectory", type=Path, default=None, metavar="FILE",
+                   help="KITTI pose file whose first frames sequence 00 follows (e.g. poses/00.txt)")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--force", action="store_true", help="re-render even if OUT holds a finished tree")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pipeline.synth import render_world
+
+    res = render_world(args.out, preset=args.preset, seed=args.seed, trajectory=args.trajectory,
+                       workers=args.workers, force=args.force)
+    st = res.stats
+    what = "up to date" if res.reused else f"rendered in {res.seconds:.1f} s"
+    print(f"{res.root}: synthetic world {what}: {res.counts['object_train']} + {res.counts['object_val']} object "
+          f"frames, {res.counts['odometry_sequences']} sequences ({res.counts['odometry_frames']} frames)")
+    if st.get("points"):
+        print(f"  points per scan {st['points']['mean']:.0f}, sparse density {100 * st['sparse_density']['mean']:.2f} %, "
+              f"ground truth {100 * st['groundtruth_density']['mean']:.2f} %, "
+              f"penetration {100 * st['penetration_share']['mean']:.2f} % of sparse pixels")
+    return 0

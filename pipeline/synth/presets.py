@@ -1,0 +1,137 @@
+"""Presets of the synthetic world and the sensor rig it is rendered with.
+
+A preset says how much is rendered (object / depth-completion drives, odometry sequences); the sensor rig
+(:class:`SensorConfig`) comes from ``configs/sensors/kitti_000001_calib.yaml``, a real KITTI calibration copied
+as numbers, and the Velodyne HDL-64E pattern.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from pipeline.config.core import load_config
+from pipeline.errors import ConfigError
+from pipeline.kitti.calib import Calib
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_SENSORS = REPO_ROOT / "configs" / "sensors" / "kitti_000001_calib.yaml"
+
+
+# ----------------------------------------------------------------------------------------- sensors
+@dataclass(frozen=True)
+class CalibNumbers:
+    """A KITTI object calibration as flat row-major numbers (P0..P3 3x4, R0_rect 3x3, Tr_* 3x4)."""
+
+    P0: tuple[float, ...]
+    P1: tuple[float, ...]
+    P2: tuple[float, ...]
+    P3: tuple[float, ...]
+    R0_rect: tuple[float, ...]
+    Tr_velo_to_cam: tuple[float, ...]
+    Tr_imu_to_velo: tuple[float, ...] = (1.0, 0, 0, 0, 0, 1.0, 0, 0, 0, 0, 1.0, 0)
+
+    def validate(self, prefix: str) -> None:
+        sizes = {"P0": 12, "P1": 12, "P2": 12, "P3": 12, "R0_rect": 9, "Tr_velo_to_cam": 12, "Tr_imu_to_velo": 12}
+        for name, n in sizes.items():
+            if len(getattr(self, name)) != n:
+                raise ConfigError(f"expected {n} numbers, got {len(getattr(self, name))}", f"{prefix}.{name}")
+
+    def to_calib(self) -> Calib:
+        P = tuple(np.asarray(getattr(self, f"P{i}"), dtype=np.float64).reshape(3, 4) for i in range(4))
+        return Calib(P=P, R0_rect=np.asarray(self.R0_rect, dtype=np.float64).reshape(3, 3),  # type: ignore[arg-type]
+                     Tr_velo_to_cam=np.asarray(self.Tr_velo_to_cam, dtype=np.float64).reshape(3, 4),
+                     Tr_imu_to_velo=np.asarray(self.Tr_imu_to_velo, dtype=np.float64).reshape(3, 4))
+
+
+@dataclass(frozen=True)
+class LidarConfig:
+    """A spinning multi-beam LiDAR: two blocks of evenly spaced beams, ``azimuth_steps`` firings a turn."""
+
+    upper_beams: int = field(default=32, metadata={"min": 1})
+    upper_top_deg: float = 2.0
+    upper_bottom_deg: float = -8.33
+    lower_beams: int = field(default=32, metadata={"min": 0})
+    lower_top_deg: float = -8.83
+    lower_bottom_deg: float = -24.8
+    azimuth_steps: int = field(default=2200, metadata={"min": 16, "max": 20000})
+    max_range_m: float = field(default=120.0, metadata={"gt": 0})
+    min_range_m: float = field(default=2.0, metadata={"min": 0})
+    range_noise_m: float = field(default=0.02, metadata={"min": 0, "max": 1})
+    dropout: float = field(default=0.02, metadata={"min": 0, "max": 1})
+    reflectance_noise: float = field(default=0.03, metadata={"min": 0, "max": 1})
+
+    def elevations_deg(self) -> np.ndarray:
+        """(B,) beam elevations [deg], highest first."""
+        up = np.linspace(self.upper_top_deg, self.upper_bottom_deg, self.upper_beams)
+        lo = np.linspace(self.lower_top_deg, self.lower_bottom_deg, self.lower_beams) if self.lower_beams else []
+        return np.concatenate([up, lo])
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """The rig: a KITTI calibration, image size, camera height above the road and the LiDAR pattern."""
+
+    calib: CalibNumbers
+    image_width: int = field(default=1242, metadata={"min": 16})
+    image_height: int = field(default=375, metadata={"min": 16})
+    camera_height_m: float = field(default=1.65, metadata={"gt": 0})
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+
+    @property
+    def image_shape(self) -> tuple[int, int]:
+        """(H, W) of the images."""
+        return self.image_height, self.image_width
+
+
+def load_sensors(path: Optional[Path] = None) -> SensorConfig:
+    """Read the sensor rig YAML (default ``configs/sensors/kitti_000001_calib.yaml``)."""
+    return load_config(SensorConfig, path or DEFAULT_SENSORS)
+
+
+# ----------------------------------------------------------------------------------------- presets
+@dataclass(frozen=True)
+class SynthPreset:
+    """How much one ``pipeline data synth`` call renders.
+
+    Object frames come from drives (each its own street, 10 Hz, about 1 m a frame); a drive renders
+    ``frames_per_drive`` object / depth-completion frames plus ``gt_window`` scans either side, which are
+    accumulated into the semi-dense ground truth. KITTI accumulates 11 scans (5 either side) and then drops
+    returns that disagree with stereo; the synthetic returns are cleaner, so 11 scans give about 28 % of the
+    pixels here, 7 scans (``gt_window`` 3) about 19 %, as KITTI's real maps (18-21 % in the samples).
+    Train drives give the object train split and depth-completion ``train``, val drives the object val
+    split and depth-completion ``val``.
+    """
+
+    name: str
+    train_drives: int = field(metadata={"min": 1})
+    val_drives: int = field(metadata={"min": 1})
+    frames_per_drive: int = field(metadata={"min": 1})
+    odometry_sequences: int = field(default=2, metadata={"min": 0, "max": 99})
+    odometry_frames: int = field(default=500, metadata={"min": 2})
+    gt_window: int = field(default=3, metadata={"min": 0, "max": 20})
+    chunk_frames: int = field(default=25, metadata={"min": 1})
+    """Frames per work unit (each unit rebuilds its part of the world; smaller units balance workers)."""
+
+    @property
+    def object_frames(self) -> int:
+        return (self.train_drives + self.val_drives) * self.frames_per_drive
+
+
+PRESETS: dict[str, SynthPreset] = {
+    "tiny": SynthPreset("tiny", train_drives=2, val_drives=1, frames_per_drive=4, odometry_sequences=2,
+                        odometry_frames=10, chunk_frames=10),
+    "default": SynthPreset("default", train_drives=6, val_drives=2, frames_per_drive=50, odometry_sequences=2,
+                           odometry_frames=500, chunk_frames=25),
+    "large": SynthPreset("large", train_drives=40, val_drives=10, frames_per_drive=80, odometry_sequences=2,
+                         odometry_frames=1100, chunk_frames=25),
+}
+
+
+def get_preset(name: str) -> SynthPreset:
+    if name not in PRESETS:
+        raise ConfigError(f"unknown synth preset {name!r} (known: {', '.join(PRESETS)})", "preset")
+    return PRESETS[name]

@@ -1,0 +1,143 @@
+"""Ray casting against the world with open3d's ``RaycastingScene`` (CPU, Embree; no display, no GPU).
+
+The static mesh is built into one scene once per work unit; the agents of one instant into a second, small
+scene. A cast returns the nearer hit of the two. Triangle indices ``tri`` index the concatenation
+(static triangles, then dynamic ones), whose attributes :class:`Caster` exposes.
+
+Each ray is independent and the nearest hit does not depend on the BVH's layout or the thread count, so a
+cast is deterministic (checked in the tests by rendering with 1 and 2 threads).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+import open3d as o3d
+
+from pipeline.synth.meshes import Mesh, concat
+
+
+def _scene(mesh: Mesh, nthreads: int) -> o3d.t.geometry.RaycastingScene:
+    scene = o3d.t.geometry.RaycastingScene(nthreads=nthreads)
+    scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(mesh.vertices, dtype=np.float32)),
+                        o3d.core.Tensor(np.ascontiguousarray(mesh.triangles, dtype=np.uint32)))
+    return scene
+
+
+@dataclass(frozen=True)
+class Hits:
+    """Nearest hits of N rays: distance ``t`` (N,) float32 in units of the ray direction's length (inf: none)
+    and triangle ``tri`` (N,) (-1: none), an index into :attr:`Caster.mesh`."""
+
+    t: np.ndarray
+    tri: np.ndarray
+
+    @property
+    def hit(self) -> np.ndarray:
+        return self.tri >= 0
+
+
+def face_normals(mesh: Mesh) -> np.ndarray:
+    """Unit normals (T, 3) float32 of the triangles (by the right-hand rule of their vertex order)."""
+    if len(mesh) == 0:
+        return np.zeros((0, 3), np.float32)
+    v = mesh.vertices
+    f = mesh.triangles
+    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    return (n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)).astype(np.float32)
+
+
+class Caster:
+    """Casts rays against a static mesh plus the dynamic mesh of one instant."""
+
+    def __init__(self, static: Mesh, nthreads: int = 1):
+        self.nthreads = nthreads
+        self.static = static
+        self._static_scene = _scene(static, nthreads) if len(static) else None
+        self._static_normals = face_normals(static)
+        self.set_dynamic(Mesh.empty())
+
+    def set_dynamic(self, dynamic: Mesh) -> None:
+        """Replace the dynamic mesh (agents at one instant)."""
+        self.dynamic = dynamic
+        self._dyn_scene = _scene(dynamic, self.nthreads) if len(dynamic) else None
+        self.mesh = concat([self.static, dynamic]) if len(dynamic) else self.static
+        if len(dynamic):  # texture affines: the static part's are computed once
+            object.__setattr__(self.mesh, "_tex_affine", np.concatenate([self.static.tex_affine, dynamic.tex_affine]))
+        self.normals = np.concatenate([self._static_normals, face_normals(dynamic)])
+        self.n_static = len(self.static)
+
+    @staticmethod
+    def _rays(origins: np.ndarray, dirs: np.ndarray) -> o3d.core.Tensor:
+        rays = np.empty((dirs.shape[0], 6), np.float32)
+        rays[:, :3] = origins
+        rays[:, 3:] = dirs
+        return o3d.core.Tensor(rays)
+
+    def cast(self, origins: np.ndarray, dirs: np.ndarray, t_max: float = np.inf,
+             dynamic_rays: Optional[np.ndarray] = None) -> Hits:
+        """Nearest hits of rays ``origins`` (3,) or (N, 3) + t * ``dirs`` (N, 3) with t <= ``t_max``.
+
+        ``dynamic_rays`` (indices) limits the cast against the dynamic mesh to those rays (the caller knows
+        the others cannot reach an agent); None casts all.
+        """
+        N = dirs.shape[0]
+        t = np.full(N, np.inf, np.float32)
+        tri = np.full(N, -1, np.int64)
+        if self._static_scene is not None:
+            r = self._static_scene.cast_rays(self._rays(origins, dirs), nthreads=self.nthreads)
+            t = r["t_hit"].numpy().copy()
+            tri = r["primitive_ids"].numpy().astype(np.int64)
+            tri[~np.isfinite(t)] = -1
+        if self._dyn_scene is not None:
+            sub = np.arange(N) if dynamic_rays is None else np.asarray(dynamic_rays)
+            if len(sub):
+                o = origins if np.ndim(origins) == 1 else origins[sub]
+                r = self._dyn_scene.cast_rays(self._rays(o, dirs[sub]), nthreads=self.nthreads)
+                t1 = r["t_hit"].numpy().copy()
+                better = np.flatnonzero(t1 < t[sub])
+                t[sub[better]] = t1[better]
+                tri[sub[better]] = r["primitive_ids"].numpy()[better].astype(np.int64) + self.n_static
+        far = t > t_max
+        t[far] = np.inf
+        tri[far] = -1
+        return Hits(t, tri)
+
+    def normals_at(self, tri: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+        """Unit normals (M, 3) of triangles ``tri`` (M,), turned to face against ``dirs`` (M, 3)."""
+        n = self.normals[tri]
+        flip = np.einsum("ij,ij->i", n, dirs) > 0
+        n[flip] *= -1
+        return n
+
+    def occluded(self, origins: np.ndarray, dirs: np.ndarray, t_near: float, t_far: float = np.inf,
+                 dynamic_rays: Optional[np.ndarray] = None) -> np.ndarray:
+        """(N,) bool: does anything lie on the rays between ``t_near`` and ``t_far``? ``dynamic_rays``
+        (indices) limits the test against the dynamic mesh to those rays (None: all)."""
+        N = dirs.shape[0]
+        out = np.zeros(N, bool)
+        if N == 0:
+            return out
+        if self._static_scene is not None:
+            out |= self._static_scene.test_occlusions(self._rays(origins, dirs), tnear=t_near, tfar=t_far,
+                                                      nthreads=self.nthreads).numpy().astype(bool)
+        if self._dyn_scene is not None:
+            sub = np.arange(N) if dynamic_rays is None else np.asarray(dynamic_rays, dtype=np.int64)
+            if len(sub):
+                o = origins if np.ndim(origins) == 1 else origins[sub]
+                dyn = self._dyn_scene.test_occlusions(self._rays(o, dirs[sub]), tnear=t_near, tfar=t_far,
+                                                      nthreads=self.nthreads).numpy().astype(bool)
+                out[sub] |= dyn
+        return out
+
+
+def cast_mesh_alone(mesh: Mesh, origins: np.ndarray, dirs: np.ndarray, nthreads: int = 1) -> np.ndarray:
+    """(N,) bool: which rays hit ``mesh`` when nothing else is in the world (for occlusion levels)."""
+    if len(mesh) == 0 or dirs.shape[0] == 0:
+        return np.zeros(dirs.shape[0], bool)
+    r = _scene(mesh, nthreads).cast_rays(Caster._rays(origins, dirs), nthreads=nthreads)
+    return np.isfinite(r["t_hit"].numpy())
+
+

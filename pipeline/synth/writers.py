@@ -1,0 +1,390 @@
+"""Write the synthetic world into the three KITTI trees, in parallel work units, atomically.
+
+Layout under ``OUT`` (what :mod:`pipeline.kitti.layouts` reads)::
+
+    object/training/{image_2,image_3,velodyne,calib,label_2}/NNNNNN.*   ImageSets/{train,val}.txt
+    object/rgb_detections/rgb_detection_val.txt                          (SIMULATED 2D detections)
+    depth_completion/{train,val}/<date>_drive_<NNNN>_sync/
+        image_02/data/<10 digits>.png        calib_cam_to_cam.txt  calib_velo_to_cam.txt
+        proj_depth/{velodyne_raw,groundtruth,dense}/image_02/<10 digits>.png
+    odometry/sequences/XX/{image_2,image_3,velodyne,calib.txt,times.txt}  odometry/poses/XX.txt
+    SYNTHETIC.md  figure.png  synth_manifest.json
+
+Object frame ``NNNNNN`` of drive d is the depth-completion frame d / k (k counted from the first pose of the
+drive, so the first is ``gt_window``, like KITTI's 0000000005); object train / val are the depth-completion
+train / val drives. Everything is written into ``OUT.partial`` and renamed to ``OUT`` when complete; each
+finished work unit leaves a record, so a killed run resumes where it stopped, and never looks finished.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing as mp
+import os
+import shutil
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+from tqdm import tqdm
+
+from pipeline.errors import DataError
+from pipeline.fsutil import write_text_atomic
+from pipeline.kitti import calib as kcalib
+from pipeline.kitti import files as kfiles
+from pipeline.synth.detections import GtObject, simulate_detections
+from pipeline.synth.presets import DEFAULT_SENSORS, SensorConfig, SynthPreset, get_preset, load_sensors
+from pipeline.synth.render import (
+    FrameRenderer,
+    drive_setup,
+    frame_rng,
+    load_trajectory,
+    penetration_share,
+    render_drive_frames,
+    sequence_setup,
+)
+from pipeline.synth.sensors import Rig
+from pipeline.synth.textures import texture_bank
+from pipeline.synth.trajectory import relative_poses
+
+SYNTH_VERSION = 1
+MANIFEST = "synth_manifest.json"
+DRIVE_DATE = "2000_01_01"
+DETECTION_PREFIX = "dataset/KITTI/object/training/image_2"
+
+
+def drive_name(drive: int) -> str:
+    return f"{DRIVE_DATE}_drive_{drive + 1:04d}_sync"
+
+
+@dataclass(frozen=True)
+class Request:
+    """One ``pipeline data synth`` call: preset, seed, optional trajectory file for sequence 00, sensors."""
+
+    preset: SynthPreset
+    seed: int
+    trajectory: Optional[str]
+    sensors: SensorConfig
+
+    def identity(self) -> dict:
+        """What the output depends on (stored in the manifest; a finished tree is reused when it matches)."""
+        traj = None
+        if self.trajectory is not None:
+            data = Path(self.trajectory).read_bytes()
+            traj = {"file": Path(self.trajectory).name, "sha256": hashlib.sha256(data).hexdigest()}
+        return {"version": SYNTH_VERSION, "preset": asdict(self.preset), "seed": self.seed, "trajectory": traj,
+                "sensors": json.loads(json.dumps(asdict(self.sensors)))}
+
+
+@dataclass(frozen=True)
+class Job:
+    """A work unit: frames [start, stop) of drive or sequence ``index``."""
+
+    kind: str  # "drive" | "sequence"
+    index: int
+    start: int
+    stop: int
+
+    @property
+    def name(self) -> str:
+        return f"{self.kind}{self.index:03d}_{self.start:05d}"
+
+    @property
+    def frames(self) -> int:
+        return self.stop - self.start
+
+
+def plan_jobs(preset: SynthPreset) -> list[Job]:
+    """Work units: one per drive, sequences in chunks of ``chunk_frames``; the longest first."""
+    jobs = [Job("sequence", q, a, min(a + preset.chunk_frames, preset.odometry_frames))
+            for q in range(preset.odometry_sequences) for a in range(0, preset.odometry_frames, preset.chunk_frames)]
+    w = preset.gt_window
+    jobs += [Job("drive", d, w, w + preset.frames_per_drive) for d in range(preset.train_drives + preset.val_drives)]
+    return sorted(jobs, key=lambda j: -j.frames * (1.5 if j.kind == "drive" else 1.0))
+
+
+def object_id(preset: SynthPreset, drive: int, frame: int) -> str:
+    return f"{drive * preset.frames_per_drive + frame - preset.gt_window:06d}"
+
+
+def split_of(preset: SynthPreset, drive: int) -> str:
+    return "train" if drive < preset.train_drives else "val"
+
+
+# ----------------------------------------------------------------------------------------- work units
+def _link_or_copy(src: Path, dst: Path) -> None:
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_name(f".{dst.name}.tmp")
+    if tmp.exists():
+        tmp.unlink()
+    try:
+        os.link(src, tmp)
+    except OSError:
+        shutil.copyfile(src, tmp)
+    os.replace(tmp, dst)
+
+
+def _run_drive(req: Request, job: Job, root: Path, rig: Rig, nthreads: int) -> list[dict]:
+    preset = req.preset
+    setup = drive_setup(req.seed, job.index, preset, req.sensors.camera_height_m)
+    bank = texture_bank(req.seed)
+    frames = list(range(job.start, job.stop))
+    n_total = len(setup.poses)
+    renderer = FrameRenderer(setup, rig, bank, np.arange(n_total), nthreads)
+    split = split_of(preset, job.index)
+    obj = root / "object" / "training"
+    drive_dir = root / "depth_completion" / split / drive_name(job.index)
+    kcalib.write_raw_calib(drive_dir / "calib_cam_to_cam.txt", drive_dir / "calib_velo_to_cam.txt", rig.calib,
+                           (rig.W, rig.H))
+    records = []
+    for k, fr in render_drive_frames(renderer, frames, preset.gt_window):
+        oid = object_id(preset, job.index, k)
+        name = f"{k:010d}.png"
+        kfiles.write_image(obj / "image_2" / f"{oid}.png", fr.rgb2)
+        kfiles.write_image(obj / "image_3" / f"{oid}.png", fr.rgb3)
+        kfiles.write_velodyne(obj / "velodyne" / f"{oid}.bin", fr.scan)
+        kcalib.write_object_calib(obj / "calib" / f"{oid}.txt", rig.calib)
+        kfiles.write_labels(obj / "label_2" / f"{oid}.txt", fr.labels)
+        _link_or_copy(obj / "image_2" / f"{oid}.png", drive_dir / "image_02" / "data" / name)
+        pd = drive_dir / "proj_depth"
+        kfiles.write_depth_png(pd / "velodyne_raw" / "image_02" / name, fr.sparse_m)
+        kfiles.write_depth_png(pd / "groundtruth" / "image_02" / name, fr.groundtruth_m)
+        kfiles.write_depth_png(pd / "dense" / "image_02" / name, fr.dense_m)
+        dets = []
+        if split == "val":  # fr.views are the labelled objects, in the order of fr.labels
+            lab = fr.labels
+            gts = [GtObject(v.kind, lab.bbox[i], int(max(lab.occluded[i], 0)), float(max(lab.truncated[i], 0.0)),
+                            dontcare=bool(lab.type[i] == "DontCare")) for i, v in enumerate(fr.views)]
+            for cls, score, box in simulate_detections(gts, rig.image_shape, frame_rng(setup.seed_words, k, 5)):
+                dets.append([cls, score, [float(x) for x in box]])
+        H, W = rig.image_shape
+        in_img = fr.sparse_m > 0
+        records.append({
+            "oid": oid, "split": split, "drive": job.index, "frame": k, "detections": dets,
+            "points": int(len(fr.scan)), "sparse_density": float(in_img.mean()),
+            "groundtruth_density": float((fr.groundtruth_m > 0).mean()),
+            "dense_density": float((fr.dense_m > 0).mean()),
+            "penetration_share": penetration_share(fr.sparse_m, fr.dense_m),
+            "groundtruth_penetration_share": penetration_share(fr.groundtruth_m, fr.dense_m),
+            "objects": int((fr.labels.type != "DontCare").sum()), "dontcare": int((fr.labels.type == "DontCare").sum()),
+        })
+    return records
+
+
+def _run_sequence(req: Request, job: Job, root: Path, rig: Rig, nthreads: int) -> list[dict]:
+    preset = req.preset
+    traj = req.trajectory if job.index == 0 else None
+    setup = sequence_setup(req.seed, job.index, preset.odometry_frames, req.sensors.camera_height_m, traj)
+    bank = texture_bank(req.seed)
+    frames = np.arange(job.start, job.stop)
+    renderer = FrameRenderer(setup, rig, bank, frames, nthreads)
+    seq = root / "odometry" / "sequences" / f"{job.index:02d}"
+    records = []
+    for i in frames:
+        scan = renderer.scan(int(i))
+        kfiles.write_velodyne(seq / "velodyne" / f"{i:06d}.bin", scan)
+        kfiles.write_image(seq / "image_2" / f"{i:06d}.png", renderer.camera(int(i), 2).rgb)
+        kfiles.write_image(seq / "image_3" / f"{i:06d}.png", renderer.camera(int(i), 3).rgb)
+        records.append({"seq": job.index, "frame": int(i), "points": int(len(scan))})
+    return records
+
+
+def run_job(args: tuple[Request, Job, str, int]) -> tuple[str, list[dict]]:
+    """Render one work unit into ``root`` and record it as done (runs in a worker process)."""
+    req, job, root_s, nthreads = args
+    import cv2
+
+    cv2.setNumThreads(1)
+    root = Path(root_s)
+    rig = Rig(req.sensors)
+    fn = _run_drive if job.kind == "drive" else _run_sequence
+    records = fn(req, job, root, rig, nthreads)
+    write_text_atomic(root / ".jobs" / f"{job.name}.json", json.dumps(records))
+    return job.name, records
+
+
+# ----------------------------------------------------------------------------------------- whole tree
+@dataclass(frozen=True)
+class SynthResult:
+    """A finished synthetic tree: its root, counts, summary statistics and the wall time [s] of this call."""
+
+    root: Path
+    counts: dict
+    stats: dict
+    seconds: float
+    reused: bool = False
+
+
+def _read_manifest(root: Path) -> Optional[dict]:
+    p = root / MANIFEST
+    if not p.is_file():
+        return None
+    try:
+        return json.loads(p.read_text())
+    except json.JSONDecodeError:
+        return None
+
+
+def _summary(values: list[float]) -> dict:
+    a = np.asarray(values, dtype=np.float64)
+    if a.size == 0:
+        return {}
+    return {"mean": float(a.mean()), "min": float(a.min()), "max": float(a.max())}
+
+
+def _finish(req: Request, root: Path, records: list[dict], rig: Rig) -> dict:
+    preset = req.preset
+    obj_recs = sorted((r for r in records if "oid" in r), key=lambda r: r["oid"])
+    seq_recs = [r for r in records if "seq" in r]
+    sets = root / "object" / "ImageSets"
+    for split in ("train", "val"):
+        ids = [r["oid"] for r in obj_recs if r["split"] == split]
+        write_text_atomic(sets / f"{split}.txt", "".join(i + "\n" for i in ids))
+    rows = [(r["oid"], d) for r in obj_recs if r["split"] == "val" for d in r["detections"]]
+    dets = kfiles.RgbDetections(
+        frame_ids=np.array([int(o) for o, _ in rows], np.int64), classes=np.array([d[0] for _, d in rows], "<U16"),
+        scores=np.array([d[1] for _, d in rows], np.float64), boxes=np.array([d[2] for _, d in rows]).reshape(-1, 4),
+        paths=np.array([f"{DETECTION_PREFIX}/{o}.png" for o, _ in rows], dtype=object))
+    kfiles.write_rgb_detections(root / "object" / "rgb_detections" / "rgb_detection_val.txt", dets)
+    for q in range(preset.odometry_sequences):
+        setup = sequence_setup(req.seed, q, preset.odometry_frames, req.sensors.camera_height_m,
+                               req.trajectory if q == 0 else None)
+        seq = root / "odometry" / "sequences" / f"{q:02d}"
+        kcalib.write_odometry_calib(seq / "calib.txt", rig.calib)
+        kfiles.write_times(seq / "times.txt", setup.times)
+        kfiles.write_poses(root / "odometry" / "poses" / f"{q:02d}.txt", relative_poses(setup.poses))
+    counts = {"object_train": sum(r["split"] == "train" for r in obj_recs),
+              "object_val": sum(r["split"] == "val" for r in obj_recs),
+              "odometry_sequences": preset.odometry_sequences, "odometry_frames": len(seq_recs),
+              "labels": int(sum(r["objects"] for r in obj_recs)), "dontcare": int(sum(r["dontcare"] for r in obj_recs)),
+              "detections": len(dets)}
+    stats = {k: _summary([r[k] for r in obj_recs]) for k in
+             ("points", "sparse_density", "groundtruth_density", "dense_density", "penetration_share",
+              "groundtruth_penetration_share")}
+    stats["odometry_points"] = _summary([r["points"] for r in seq_recs])
+    write_text_atomic(root / "SYNTHETIC.md", _readme(req, counts, stats))
+    if obj_recs:
+        from pipeline.synth.figure import write_figure
+
+        val = [r for r in obj_recs if r["split"] == "val"] or obj_recs
+        write_figure(root, val[0]["oid"], val[0]["drive"], val[0]["frame"], val[0]["split"])
+    return {"counts": counts, "stats": stats}
+
+
+def _readme(req: Request, counts: dict, stats: dict) -> str:
+    traj = f"sequence 00 follows the ground-plane track of `{Path(req.trajectory).name}` (height, pitch and roll " \
+           "flattened: the world is flat); " if req.trajectory else ""
+    return f"""# Synthetic KITTI-layout data (not KITTI)
+
+Rendered by `pipeline data synth` (preset `{req.preset.name}`, seed {req.seed}): a procedural street world,
+ray-cast with open3d's RaycastingScene into the files KITTI ships. The sensors are placed with a real KITTI
+calibration (`{DEFAULT_SENSORS.name}`, copied from KITTI object frame 000001): cameras P2 / P3 at 1242 x 375
+and a Velodyne HDL-64E pattern (64 beams, +2 to -24.8 deg, 10 Hz).
+
+- `object/`: {counts['object_train']} train and {counts['object_val']} val frames with labels computed from the
+  geometry. `rgb_detections/rgb_detection_val.txt` is **SIMULATED** detector output (ground-truth boxes with
+  jitter, misses, false positives and scores), not the output of any detector.
+- `depth_completion/`: the same frames; `proj_depth/velodyne_raw` is the projected scan, `groundtruth` is
+  accumulated from {2 * req.preset.gt_window + 1} scans and kept only where it agrees with the camera's
+  ray-cast depth, `dense` is the fully dense ray-cast depth (KITTI has none).
+- `odometry/`: {counts['odometry_sequences']} sequences, {counts['odometry_frames']} frames in all, 10 Hz;
+  {traj}poses are camera-0 poses in the first frame.
+
+Measured on this tree: points per scan {stats['points'].get('mean', 0):.0f}, sparse density
+{100 * stats['sparse_density'].get('mean', 0):.2f} %, semi-dense ground truth
+{100 * stats['groundtruth_density'].get('mean', 0):.2f} %, sparse pixels more than 1 m behind the dense truth
+(penetration) {100 * stats['penetration_share'].get('mean', 0):.2f} %.
+"""
+
+
+def render_world(out: Path, preset: str | SynthPreset = "default", seed: int = 0, trajectory: Optional[Path] = None,
+                 workers: int = 1, force: bool = False, progress: bool = True,
+                 sensors: Optional[SensorConfig] = None) -> SynthResult:
+    """Render the synthetic world into ``out`` (see the module docstring); reuse it if already complete."""
+    t0 = time.perf_counter()
+    out = Path(out)
+    pre = get_preset(preset) if isinstance(preset, str) else preset
+    if workers < 1:
+        raise DataError(f"--workers must be >= 1, got {workers}")
+    if trajectory is not None:
+        if not Path(trajectory).is_file():
+            raise DataError("trajectory file not found", trajectory)
+        if pre.odometry_sequences:
+            load_trajectory(Path(trajectory), pre.odometry_frames)  # a bad file fails here, not in a worker
+    req = Request(pre, int(seed), None if trajectory is None else str(Path(trajectory).resolve()),
+                  sensors or load_sensors())
+    ident = req.identity()
+    man = _read_manifest(out)
+    if man is not None and man.get("status") == "complete" and man.get("identity") == ident and not force:
+        return SynthResult(out, man["counts"], man["stats"], time.perf_counter() - t0, reused=True)
+    if out.exists() and not force and any(out.iterdir()):
+        raise DataError("output folder exists and holds something else (another preset, seed or version, or "
+                        "not a synthetic tree); remove it or pass --force", out)
+    partial = out.with_name(out.name + ".partial")
+    params = partial / ".jobs" / "params.json"
+    if partial.exists():
+        try:
+            same = json.loads(params.read_text()) == ident
+        except (OSError, json.JSONDecodeError):
+            same = False
+        if not same:
+            shutil.rmtree(partial)
+    (partial / ".jobs").mkdir(parents=True, exist_ok=True)
+    write_text_atomic(params, json.dumps(ident, sort_keys=True))
+    jobs = plan_jobs(pre)
+    records: list[dict] = []
+    todo = []
+    for j in jobs:
+        rec = partial / ".jobs" / f"{j.name}.json"
+        if rec.is_file():
+            records += json.loads(rec.read_text())
+        else:
+            todo.append(j)
+    total = sum(j.frames for j in jobs)
+    bar = tqdm(total=total, initial=total - sum(j.frames for j in todo), desc="synth", unit="frame",
+               disable=not progress, dynamic_ncols=True)
+    try:
+        if workers == 1 or len(todo) <= 1:
+            for j in todo:
+                records += run_job((req, j, str(partial), 1))[1]
+                bar.update(j.frames)
+        else:
+            by_name = {j.name: j for j in todo}
+            ctx = mp.get_context("spawn")
+            env = {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+            os.environ.update({k: "1" for k in env})
+            try:
+                with ctx.Pool(min(workers, len(todo))) as pool:
+                    for name, recs in pool.imap_unordered(run_job, [(req, j, str(partial), 1) for j in todo]):
+                        records += recs
+                        bar.update(by_name[name].frames)
+            finally:
+                for k, v in env.items():
+                    if v is None:
+                        os.environ.pop(k, None)
+                    else:
+                        os.environ[k] = v
+    finally:
+        bar.close()
+    rig = Rig(req.sensors)
+    summary = _finish(req, partial, records, rig)
+    shutil.rmtree(partial / ".jobs")
+    write_text_atomic(partial / MANIFEST, json.dumps({"status": "complete", "identity": ident, **summary},
+                                                     indent=2, sort_keys=True) + "\n")
+    if out.exists():
+        old = out.with_name(out.name + f".old-{os.getpid()}")
+        os.replace(out, old)
+        os.replace(partial, out)
+        shutil.rmtree(old)
+    else:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(partial, out)
+    return SynthResult(out, summary["counts"], summary["stats"], time.perf_counter() - t0)
+
+
+def ensure_world(root: Path, preset: str = "default", seed: int = 0, workers: int = 1) -> Path:
+    """The synthetic world at ``root``, rendered first if it is not there (or not complete) yet."""
+    return render_world(Path(root), preset=preset, seed=seed, workers=workers).root
