@@ -410,7 +410,7 @@ def run_orbslam(mode: Mode | str, frames: SlamFrames, settings_path: PathLike, v
 
     t0 = time.perf_counter()
     with open(log_path, "wb") as log:
-        proc = subprocess.Popen([python or sys.executable, "-m", "slam.worker", str(job_path)], stdout=log,
+        proc = subprocess.Popen([python or sys.executable, "-m", "slam.worker", str(job_path.resolve())], stdout=log,
                                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=_child_env(),
                                 cwd=str(run_dir))
         try:

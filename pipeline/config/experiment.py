@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 from pipeline.config.completion import CompletionConfig
+from pipeline.config.detection import DetectionConfig
+from pipeline.config.slam import SlamConfig
 
 
 @dataclass(frozen=True)
@@ -46,3 +48,5 @@ class ExperimentConfig:
     data: DataConfig = field(default_factory=DataConfig)
     run: RunConfig = field(default_factory=RunConfig)
     completion: CompletionConfig = field(default_factory=CompletionConfig)
+    slam: SlamConfig = field(default_factory=SlamConfig)
+    detection: DetectionConfig = field(default_factory=DetectionConfig)

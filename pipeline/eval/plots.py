@@ -50,9 +50,9 @@ def plot_trajectories(trajectories: Sequence, labels: Sequence[str], path: os.Pa
     fig = Figure(figsize=(7, 7))
     ax = evo_plot.prepare_axis(fig, mode)
     styles = ["--", "-", "-.", ":"]
-    colors = ["black", "tab:blue", "tab:red", "tab:green"]
+    colors = ["black", "tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:cyan"]
     for i, (traj, label) in enumerate(zip(trajectories, labels)):
-        evo_plot.traj(ax, mode, traj, style=styles[i % 4], color=colors[i % 4], label=label)
+        evo_plot.traj(ax, mode, traj, style=styles[i % 4], color=colors[i % len(colors)], label=label)
     path = Path(path)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=100)

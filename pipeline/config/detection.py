@@ -1,0 +1,67 @@
+"""Config section ``detection``: F-PointNet v1 on frustums of sparse LiDAR or completed depth (paper section VI-B).
+
+Model size: ``width`` scales every hidden width (1.0 = the paper's F-PointNet v1), ``n_points`` points per frustum
+(the paper's 1024), ``m_points`` object points after masking (the paper's 512). The defaults are the light CPU
+model the project ships (width 0.25, 256 / 128 points, 10 epochs; ``configs/detection_default.yaml``); the
+paper-size model is ``width: 1.0``, ``n_points: 1024``, ``m_points: 512``.
+
+Training: Adam ``lr`` multiplied by ``lr_decay`` every ``decay_every`` epochs (floored at ``min_lr``), flip /
+shift augmentation, frustums from ground-truth 2D boxes jittered by up to ``jitter`` of the box size,
+``augment_per_box`` per box. Frustums: boxes at least ``min_box_height_px`` high; validation frustums need
+``min_points`` candidate points. Depth-map inputs use ``dense_policy``: ``sparse_fill`` (the paper's rule: the
+scan's points first, filled up to ``n_points`` with depth-map points) or ``pure`` (depth-map points only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, Optional
+
+from pipeline.errors import ConfigError
+
+DETECTION_INPUTS = ("sparse", "dense", "dense_pp", "pseudo")
+
+
+@dataclass(frozen=True)
+class DetectionConfig:
+    """F-PointNet training, frustum extraction and inference settings (see the module docstring)."""
+
+    inputs: tuple[str, ...] = ("sparse", "dense", "dense_pp")
+    dense_policy: Literal["sparse_fill", "pure"] = "sparse_fill"
+    width: float = field(default=0.25, metadata={"gt": 0, "max": 4})
+    n_points: int = field(default=256, metadata={"min": 16})
+    m_points: int = field(default=128, metadata={"min": 8})
+    epochs: int = field(default=10, metadata={"min": 1})
+    batch_size: int = field(default=32, metadata={"min": 2})
+    lr: float = field(default=1e-3, metadata={"gt": 0})
+    lr_decay: float = field(default=0.5, metadata={"gt": 0, "max": 1})
+    decay_every: int = field(default=4, metadata={"min": 1})
+    min_lr: float = field(default=1e-5, metadata={"min": 0})
+    weight_decay: float = field(default=0.0, metadata={"min": 0})
+    flip: bool = True
+    shift: bool = True
+    dropout: float = field(default=0.5, metadata={"min": 0, "max": 0.95})
+    jitter: float = field(default=0.1, metadata={"min": 0, "max": 0.5})
+    augment_per_box: int = field(default=5, metadata={"min": 1})
+    min_box_height_px: float = field(default=25.0, metadata={"min": 0})
+    min_points: int = field(default=5, metadata={"min": 1})
+    max_train_frames: Optional[int] = field(default=None, metadata={"min": 1})
+    seed: int = field(default=0, metadata={"min": 0})
+    device: str = "auto"
+    infer_batch_size: int = field(default=64, metadata={"min": 1})
+    weights_dir: Optional[str] = None
+    figure_frames: int = field(default=3, metadata={"min": 0, "max": 50})
+    figure_min_score: float = field(default=0.1, metadata={"min": 0, "max": 1})
+
+    def validate(self, prefix: str) -> None:
+        key = prefix + "." if prefix else ""
+        bad = [i for i in self.inputs if i not in DETECTION_INPUTS]
+        if bad or not self.inputs:
+            raise ConfigError(f"must be a non-empty list of {list(DETECTION_INPUTS)}, got {list(self.inputs)}",
+                              key + "inputs")
+        if len(set(self.inputs)) != len(self.inputs):
+            raise ConfigError(f"lists an input twice: {list(self.inputs)}", key + "inputs")
+        if self.m_points > self.n_points:
+            raise ConfigError(f"must be <= n_points ({self.n_points}), got {self.m_points}", key + "m_points")
+        if self.device not in ("auto", "cpu", "cuda") and not self.device.startswith("cuda:"):
+            raise ConfigError(f"must be auto, cpu, cuda or cuda:N, got {self.device!r}", key + "device")

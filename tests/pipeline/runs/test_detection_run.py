@@ -1,0 +1,182 @@
+"""``pipeline train|run detection`` end to end on the real KITTI sample frames, and its bad-input errors."""
+
+from __future__ import annotations
+
+import json
+import logging
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from detection.export import read_shard
+from detection.model import FPointNetV1
+from detection.train import TrainConfig, save_checkpoint
+from pipeline.cli import main
+from pipeline.completion.model import DCU
+from pipeline.completion.pseudo_depth import pseudo_depth
+from pipeline.eval.detection import evaluate_detection_dirs
+from pipeline.kitti.calib import read_object_calib
+from pipeline.kitti.files import read_depth_png, read_labels, read_png_info, read_rgb_detections, read_velodyne
+from pipeline.kitti.geometry import project_velo, sparse_depth_from_scan
+from pipeline.torchutil import save_checkpoint as save_torch_checkpoint
+
+TINY = ["--set", "detection.width=0.125", "--set", "detection.n_points=64", "--set", "detection.m_points=32",
+        "--set", "detection.epochs=1", "--set", "detection.batch_size=4", "--set", "detection.device=cpu",
+        "--set", "completion.device=cpu"]
+VAL_IDS = ["000001", "000002", "000004", "000005"]
+
+
+@pytest.fixture(autouse=True)
+def _one_thread_and_clean_log():
+    """One torch thread; the run log handlers a command adds (bound to this test's stderr) are removed after."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    logger = logging.getLogger("pipeline")
+    handlers = list(logger.handlers)
+    yield
+    torch.set_num_threads(n)
+    for h in logger.handlers[:]:
+        if h not in handlers:
+            logger.removeHandler(h)
+            h.close()
+
+
+@pytest.fixture
+def tree(kitti_samples, tmp_path):
+    """A temporary object tree holding the 6 real frames, the real split files and the real 2D detections."""
+    src = kitti_samples / "object"
+    root = tmp_path / "object"
+    for d in ("calib", "image_2", "label_2", "velodyne"):
+        shutil.copytree(src / "training" / d, root / "training" / d)
+    shutil.copytree(src / "ImageSets", root / "ImageSets")
+    shutil.copytree(src / "rgb_detections", root / "rgb_detections")
+    return root
+
+
+@pytest.fixture
+def zero_residual(tmp_path):
+    """A completion checkpoint whose residual head is zero: it predicts the pseudo depth exactly."""
+    m = DCU(width=0.05)
+    p = tmp_path / "zero.pt"
+    save_torch_checkpoint(p, m, {**m.hparams, "rectification": True, "rectify_threshold_m": 1.0})
+    return p
+
+
+def error_lines(capsys) -> list[str]:
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    return [line for line in err.splitlines() if line.startswith("error:")]
+
+
+def expected_sparse_frustums(tree, min_height=25.0, min_points=5) -> int:
+    """Detection rows of the present val frames that F-PointNet keeps: class known, >= 25 px, >= 5 scan points."""
+    dets = read_rgb_detections(tree / "rgb_detections" / "rgb_detection_val.txt")
+    n = 0
+    for fid in VAL_IDS:
+        calib = read_object_calib(tree / "training" / "calib" / f"{fid}.txt")
+        info = read_png_info(tree / "training" / "image_2" / f"{fid}.png")
+        vu, _, _ = project_velo(read_velodyne(tree / "training" / "velodyne" / f"{fid}.bin"), calib,
+                                (info.height, info.width))
+        for box, cls in zip(dets.boxes[dets.frame_ids == int(fid)], dets.classes[dets.frame_ids == int(fid)]):
+            x1, y1, x2, y2 = box
+            inside = (vu[:, 1] >= x1) & (vu[:, 1] < x2) & (vu[:, 0] >= y1) & (vu[:, 0] < y2)
+            n += cls in ("Car", "Pedestrian", "Cyclist") and y2 - y1 >= min_height and inside.sum() >= min_points
+    return n
+
+
+def test_train_and_run_detection_end_to_end(tree, zero_residual, tmp_path, capsys):
+    out = tmp_path / "out"
+    args = ["--data", str(tree), "--out", str(out), *TINY, "--set", f"completion.weights={zero_residual}"]
+    for name in ("sparse", "dense_pp"):
+        assert main(["train", "detection", "--input", name, *args]) == 0
+        assert (out / "detection" / "weights" / f"{name}.pt").is_file()
+    # the training frustums: 2 train frames (000000, 000003), one box each, 5 jittered copies per box
+    train_fs = read_shard(out / "detection" / "frustums" / "train" / "sparse" / "train_sparse.npz")
+    assert train_fs.has_labels and set(train_fs.frame_ids.tolist()) <= {0, 3} and 6 <= len(train_fs) <= 10
+    assert set(train_fs.types.tolist()) == {"Car", "Pedestrian"}
+
+    weights = out / "detection" / "weights"
+    assert main(["run", "detection", "--split", "val", "--inputs", "sparse,dense_pp", "--weights", str(weights),
+                 *args]) == 0
+    run_dir = out / "detection" / "val"
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert list(summary) == ["data", "split", "recall_points", "inputs", "frames", "frustums"]
+    assert summary["split"] == "val" and summary["recall_points"] == 40 and summary["frames"] == 4
+    assert list(summary["inputs"]) == ["sparse", "dense_pp"]
+    # frustums from the real detection file, counted here independently of the frustum code
+    assert summary["frustums"]["sparse"] == expected_sparse_frustums(tree)
+    # sparse_fill never has fewer candidate points than the scan alone, so it keeps at least as many boxes
+    assert summary["frustums"]["dense_pp"] >= summary["frustums"]["sparse"]
+    for name in ("sparse", "dense_pp"):
+        data = run_dir / name / "data"
+        assert sorted(p.stem for p in data.glob("*.txt")) == VAL_IDS  # empty files for frames without boxes
+        lines = [ln for fid in VAL_IDS for ln in (data / f"{fid}.txt").read_text().splitlines()]
+        assert len(lines) == summary["frustums"][name] and all(len(ln.split()) == 16 for ln in lines)
+        for fid in VAL_IDS:
+            d = read_labels(data / f"{fid}.txt")
+            assert len(d) == 0 or (d.score is not None and np.all((d.score >= 0) & (d.score <= 1)))
+        # the project's evaluator scores the written files to exactly the summary's numbers
+        ids = tmp_path / "ids.txt"
+        ids.write_text("\n".join(VAL_IDS) + "\n")
+        res = evaluate_detection_dirs(tree / "training" / "label_2", data, ids)
+        for c in ("Car", "Pedestrian", "Cyclist"):
+            for k in ("3d", "bev", "2d"):
+                for got, want, n_gt in zip(summary["inputs"][name][c][k], res.ap_r40[c][k], res.num_gt[c]):
+                    assert got is None if n_gt == 0 else got == pytest.approx(want)
+        # the real val frames hold two moderate Cars (both under 40 px: no easy one) and no valid Cyclist (the one
+        # there is occluded 3): n/a, not 0, where nothing can be found
+        assert list(res.num_gt["Car"]) == [0, 2, 2] and list(res.num_gt["Cyclist"]) == [0, 0, 0]
+        car = summary["inputs"][name]["Car"]["3d"]
+        assert car[0] is None and car[1] is not None and summary["inputs"][name]["Cyclist"]["3d"] == [None] * 3
+    # the cached depth map: with a zero residual and a prediction equal to the pseudo depth, PP keeps it all
+    calib = read_object_calib(tree / "training" / "calib" / "000001.txt")
+    info = read_png_info(tree / "training" / "image_2" / "000001.png")
+    sparse = sparse_depth_from_scan(read_velodyne(tree / "training" / "velodyne" / "000001.bin"), calib,
+                                    (info.height, info.width))
+    cached = read_depth_png(out / "detection" / "depth" / "dense_pp" / "000001.png")
+    np.testing.assert_allclose(cached, pseudo_depth(sparse), atol=1 / 256 + 1e-3)
+    md = (run_dir / "summary.md").read_text()
+    assert "| Sparse LiDAR (`sparse`) |" in md and "paper, KITTI: DenseLiDAR (w PP) | 85.52 | 72.33" in md
+    assert "KITTI-layout data at" in md and "SYNTHETIC" not in md
+    assert (run_dir / "figures" / "bev_000001_sparse.png").is_file()
+    # a rerun reuses the frustum stages and rewrites identical results
+    before = (run_dir / "sparse" / "data" / "000004.txt").read_text()
+    shard = out / "detection" / "frustums" / "val" / "sparse" / "val_sparse.npz"
+    stamp = shard.stat().st_mtime_ns
+    assert main(["run", "detection", "--inputs", "sparse", "--weights", str(weights), *args]) == 0
+    assert shard.stat().st_mtime_ns == stamp
+    assert (run_dir / "sparse" / "data" / "000004.txt").read_text() == before
+
+
+def test_detection_file_naming_a_missing_frame(tree, tmp_path, capsys):
+    weights = tmp_path / "w"
+    _tiny_checkpoint(weights / "sparse.pt")
+    bad = tmp_path / "dets.txt"
+    bad.write_text((tree / "rgb_detections" / "rgb_detection_val.txt").read_text().splitlines()[0] + "\n"
+                   "dataset/KITTI/object/training/image_2/999999.png 2 0.9 100 150 200 250\n")
+    assert main(["run", "detection", "--inputs", "sparse", "--data", str(tree), "--out", str(tmp_path / "o"),
+                 "--weights", str(weights), "--detections", str(bad), *TINY]) == 2
+    err = error_lines(capsys)
+    assert len(err) == 1 and str(bad) in err[0] and "999999" in err[0]
+
+
+def test_weights_missing_a_class_or_an_input(tree, tmp_path, capsys):
+    weights = tmp_path / "w"
+    _tiny_checkpoint(weights / "sparse.pt", classes=("Car",))
+    common = ["--data", str(tree), "--out", str(tmp_path / "o"), "--weights", str(weights), *TINY]
+    assert main(["run", "detection", "--inputs", "sparse", *common]) == 2
+    err = error_lines(capsys)
+    assert len(err) == 1 and str(weights / "sparse.pt") in err[0] and "Pedestrian" in err[0]
+    _tiny_checkpoint(weights / "sparse.pt")
+    assert main(["run", "detection", "--inputs", "sparse,dense", *common]) == 2
+    err = error_lines(capsys)
+    assert len(err) == 1 and str(weights / "dense.pt") in err[0] and "--input dense" in err[0]
+    assert not (tmp_path / "o" / "detection" / "val" / "summary.json").exists()
+
+
+def _tiny_checkpoint(path, classes=("Car", "Pedestrian", "Cyclist")):
+    model = FPointNetV1(width=0.125, n_points=64, n_object_points=32, n_classes=len(classes))
+    save_checkpoint(path, model, None, 0, TrainConfig(width=0.125, n_points=64, n_object_points=32,
+                                                      classes=tuple(classes)), [])
