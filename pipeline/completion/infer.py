@@ -88,3 +88,15 @@ class Completer:
                                 rectify_threshold_m=self.rectify_threshold_m)
         dense, seconds = self.predict(inputs)
         return Completion(inputs, dense, postprocess(dense, inputs.pseudo, pp_threshold), seconds)
+
+
+_CACHED: dict = {}
+
+
+def cached_completer(weights: os.PathLike | str, device: str = "auto") -> Completer:
+    """The :class:`Completer` of a checkpoint, loaded once per process (per-frame workers call this per frame)."""
+    key = (str(weights), device)
+    if key not in _CACHED:
+        _CACHED.clear()
+        _CACHED[key] = Completer.from_checkpoint(weights, device=device)
+    return _CACHED[key]

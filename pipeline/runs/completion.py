@@ -96,17 +96,11 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------------------------------- prediction
-_COMPLETER = {}
-
 
 def _completer(weights: str, device: str):
-    from pipeline.completion.infer import Completer
+    from pipeline.completion.infer import cached_completer
 
-    key = (weights, device)
-    if key not in _COMPLETER:
-        _COMPLETER.clear()
-        _COMPLETER[key] = Completer.from_checkpoint(weights, device=device)
-    return _COMPLETER[key]
+    return cached_completer(weights, device)
 
 
 def score_frame(gt: np.ndarray, rectified: np.ndarray, pseudo: np.ndarray, pseudo_gt_m: np.ndarray,

@@ -154,17 +154,11 @@ class DepthJob:
         return all(self.path(k, frame.frame_id).is_file() for k in self.kinds)
 
 
-_COMPLETER: dict = {}
-
 
 def _completer(weights: str, device: str):
-    from pipeline.completion.infer import Completer
+    from pipeline.completion.infer import cached_completer
 
-    key = (weights, device)
-    if key not in _COMPLETER:
-        _COMPLETER.clear()
-        _COMPLETER[key] = Completer.from_checkpoint(weights, device=device)
-    return _COMPLETER[key]
+    return cached_completer(weights, device)
 
 
 def depth_frame(job: DepthJob, frame: ObjectFrame) -> None:

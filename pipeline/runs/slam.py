@@ -296,17 +296,11 @@ class DepthJob:
     pp_threshold_m: float = 1.0
 
 
-_COMPLETER: dict = {}
-
 
 def _completer(weights: str, device: str):
-    from pipeline.completion.infer import Completer
+    from pipeline.completion.infer import cached_completer
 
-    key = (weights, device)
-    if key not in _COMPLETER:
-        _COMPLETER.clear()
-        _COMPLETER[key] = Completer.from_checkpoint(weights, device=device)
-    return _COMPLETER[key]
+    return cached_completer(weights, device)
 
 
 def depth_frame(job: DepthJob, index: int) -> None:
