@@ -18,6 +18,7 @@ import logging
 import multiprocessing as mp
 import os
 import platform
+import sys
 import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -240,18 +241,33 @@ def map_frames(
     return out
 
 
+class _StderrHandler(logging.StreamHandler):
+    """A stream handler that writes to whatever ``sys.stderr`` is when a record is emitted."""
+
+    @property
+    def stream(self):  # type: ignore[override]
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value) -> None:
+        pass
+
+
 def setup_run_log(run_dir: Path, name: str = "run.log") -> Path:
-    """Send the ``pipeline`` logger's records to ``run_dir/name`` (appending) and to stderr at INFO."""
+    """Send the ``pipeline`` logger's records to ``run_dir/name`` (appending; this run only) and to stderr."""
     run_dir.mkdir(parents=True, exist_ok=True)
     path = run_dir / name
     log.setLevel(logging.INFO)
-    if not any(isinstance(h, logging.FileHandler) and Path(h.baseFilename) == path.resolve() for h in log.handlers):
+    for h in [h for h in log.handlers if isinstance(h, logging.FileHandler)]:
+        if Path(h.baseFilename) != path.resolve():
+            log.removeHandler(h)
+            h.close()
+    if not any(isinstance(h, logging.FileHandler) for h in log.handlers):
         fh = logging.FileHandler(path)
         fh.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
         log.addHandler(fh)
-    if not any(type(h) is logging.StreamHandler for h in log.handlers):
-        sh = logging.StreamHandler()
+    if not any(isinstance(h, _StderrHandler) for h in log.handlers):
+        sh = _StderrHandler()
         sh.setFormatter(logging.Formatter("[%(name)s] %(message)s"))
         log.addHandler(sh)
     return path
-
