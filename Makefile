@@ -36,9 +36,10 @@ test: install lint
 	OMP_NUM_THREADS=2 $(PY) -m pytest -q
 
 # The main job: F-PointNet on sparse LiDAR vs DenseLiDAR depth (with and without post-processing), KITTI AP_3D
-# (R40), on the embedded synthetic world (rendered on first use into data/synth/) with the shipped weights.
+# (R40), on the embedded synthetic world (rendered on first use into data/synth/). Until detector weights are
+# shipped, --train trains each input's detector on the train split first (cached stages).
 run: install
-	$(VENV)/bin/pipeline run detection --split val --workers 2
+	$(VENV)/bin/pipeline run detection --split val --workers 2 --train
 
 bench: install
 	mkdir -p results
