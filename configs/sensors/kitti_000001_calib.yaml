@@ -28,10 +28,10 @@ lidar:
   lower_beams: 32
   lower_top_deg: -8.83
   lower_bottom_deg: -24.8
-  # Firings per revolution and laser (0.164 deg). Chosen so that a scan of the synthetic street holds about
+  # Firings per revolution and laser (0.176 deg). Chosen so that a scan of the synthetic street holds about
   # 120k points, as KITTI's scans (113k-127k points in the real object frames 000000-000005); the HDL-64E
   # fires about 2100 times a turn at 10 Hz.
-  azimuth_steps: 2200
+  azimuth_steps: 2050
   max_range_m: 120.0
   min_range_m: 2.0
   range_noise_m: 0.02        # 1 sigma, the HDL-64E specification (< 2 cm)

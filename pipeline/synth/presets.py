@@ -57,7 +57,7 @@ class LidarConfig:
     lower_beams: int = field(default=32, metadata={"min": 0})
     lower_top_deg: float = -8.83
     lower_bottom_deg: float = -24.8
-    azimuth_steps: int = field(default=2200, metadata={"min": 16, "max": 20000})
+    azimuth_steps: int = field(default=2050, metadata={"min": 16, "max": 20000})
     max_range_m: float = field(default=120.0, metadata={"gt": 0})
     min_range_m: float = field(default=2.0, metadata={"min": 0})
     range_noise_m: float = field(default=0.02, metadata={"min": 0, "max": 1})

@@ -32,7 +32,7 @@ from pipeline.synth.labels import LabelRules, ObjectView, bbox_of_pixels, build_
 from pipeline.synth.presets import SynthPreset
 from pipeline.synth.raycast import Caster, cast_mesh_alone
 from pipeline.synth.scene import VIEW_RANGE_M, AgentPose, World, build_world
-from pipeline.synth.sensors import CameraImage, Rig, render_camera, scan_lidar
+from pipeline.synth.sensors import CameraImage, Rig, box_pixels, render_camera, scan_lidar
 from pipeline.synth.textures import TextureBank
 from pipeline.synth.trajectory import (
     FRAME_DT_S,
@@ -156,36 +156,28 @@ class FrameRenderer:
         H, W = rig.image_shape
         T_rect_world = np.linalg.inv(self.setup.poses[frame])
         inst = image.instance.ravel()
-        present = set(np.unique(inst[inst >= 0]).tolist())
+        order = np.argsort(inst, kind="stable")
+        sorted_inst = inst[order]
         pts_rect = velo_to_rect(scan, calib)
         views = []
-        for a in self.agents:
-            if a.agent.instance not in present:
+        for a, corners in zip(self.agents, self.agent_corners):
+            lo, hi = np.searchsorted(sorted_inst, [a.agent.instance, a.agent.instance + 1])
+            if hi == lo:
                 continue
+            pix = np.sort(order[lo:hi])
             loc = np.round(transform_points(T_rect_world, a.bottom_center_world[None])[0], 2)
             fwd_rect = T_rect_world[:3, :3] @ a.R[:, 0]
             ry = round(float(np.arctan2(-fwd_rect[2], fwd_rect[0])), 2)
             l, w, h = a.dims_lwh
             dims = np.round(np.array([h, w, l]), 2)
-            pix = np.flatnonzero(inst == a.agent.instance)
             rows, cols = np.divmod(pix, W)
-            # pixels the object covers when alone: cast its mesh in a window around its visible pixels,
-            # grown until the object no longer touches the window's border (or the window is the image)
-            r0, r1, c0, c1 = rows.min(), rows.max(), cols.min(), cols.max()
-            while True:
-                rr, cc = np.mgrid[r0:r1 + 1, c0:c1 + 1]
-                win = (rr * W + cc).ravel()
-                alone = cast_mesh_alone(a.mesh, image.origin, image.dirs[win], self.nthreads)
-                hit_rc = alone.reshape(rr.shape)
-                grow = [hit_rc[0].any() and r0 > 0, hit_rc[-1].any() and r1 < H - 1,
-                        hit_rc[:, 0].any() and c0 > 0, hit_rc[:, -1].any() and c1 < W - 1]
-                if not any(grow):
-                    break
-                dr, dc = max((r1 - r0) // 2, 8), max((c1 - c0) // 2, 8)
-                r0, r1 = (max(r0 - dr, 0) if grow[0] else r0), (min(r1 + dr, H - 1) if grow[1] else r1)
-                c0, c1 = (max(c0 - dc, 0) if grow[2] else c0), (min(c1 + dc, W - 1) if grow[3] else c1)
+            # the pixels it covers when alone: cast its mesh within the image rectangle of its box
+            win = box_pixels(corners[None], self.setup.poses[frame], calib.P[2], (H, W))
+            alone = cast_mesh_alone(a.mesh, image.origin, image.dirs[win], self.nthreads)
             full = int(alone.sum())
-            n_pts = int(points_in_boxes(pts_rect, dims[None], loc[None], np.array([ry]))[0].sum())
+            reach = 0.5 * float(np.hypot(dims[1], dims[2])) + 0.01  # points near the box, then the exact test
+            near = np.flatnonzero((np.abs(pts_rect[:, 0] - loc[0]) <= reach) & (np.abs(pts_rect[:, 2] - loc[2]) <= reach))
+            n_pts = int(points_in_boxes(pts_rect[near], dims[None], loc[None], np.array([ry]))[0].sum())
             views.append(ObjectView(
                 kind=a.agent.kind, dimensions=dims, location=loc, rotation_y=ry, visible_px=len(pix),
                 full_px=max(full, len(pix)), bbox_visible=bbox_of_pixels(rows, cols),

@@ -3,9 +3,11 @@
 World frame: x east, y north, z up [m], road surface z = 0. The road follows a :class:`RoadPath` (the ego
 lane's centre line); its cross-section (lateral offsets [m], left positive) is :class:`CrossSection`:
 ego lane, a dashed centre line, the opposite lane, parking strips, kerbs (15 cm), sidewalks, lawns or
-forecourts, then building facades with windows and doors, trees, street lamps and signs. Agents (cars, vans,
-pedestrians, cyclists) are parked, walk or drive along the road; their meshes are built in a local frame
-(x forward, y left, z up, origin at the bottom centre) whose bounding box becomes the KITTI label box.
+forecourts, then two rows of buildings (facades with windows, doors, shops, signs), trees, street lamps,
+traffic signs, street furniture (bollards, bins, benches, bike stands), zebra crossings and lane arrows.
+Agents (cars, vans, pedestrians, cyclists) are parked, walk or drive along the road; their meshes are built in
+a local frame (x forward, y left, z up, origin at the bottom centre) whose bounding box becomes the KITTI
+label box.
 
 Everything is a function of the seed; the static mesh can be culled to the neighbourhood of some sensor
 positions (:meth:`World.static_near`) without changing any ray within ``VIEW_RANGE_M``.
@@ -689,8 +691,7 @@ def _building(b: _Builder, corners: np.ndarray, height: float, style: int, tint:
 
 BUILDING_ROWS = (  # (distance of the front behind the sidewalk [m], depth [m], floors above the ground floor)
     ((0.3, 3.5), (8.0, 16.0), (1, 7)),
-    ((22.0, 28.0), (10.0, 20.0), (2, 9)),
-    ((48.0, 58.0), (12.0, 25.0), (4, 13)),
+    ((22.0, 28.0), (10.0, 20.0), (2, 10)),
 )
 """Streets are lined with a row of buildings, with more rows behind (a skyline rather than an empty plain)."""
 

@@ -245,18 +245,22 @@ def render_camera(caster: Caster, rig: Rig, cam: int, T_world_rect: np.ndarray, 
     inst = mesh.instance[tri]
     diffuse = np.empty((len(idx), 3), np.float32)
     glass = np.empty(len(idx), np.float32)
-    fresh = np.ones(len(idx), bool)
-    if reference is not None:
+    if reference is None:
+        f = np.arange(len(idx))
+        pf, nf, dfi, tf = p, n, di, t
+    else:
+        fresh = np.ones(len(idx), bool)
         use, vals = _reuse(reference, p, mat, inst, (H, W))
         diffuse[use], glass[use] = vals[:, :3], vals[:, 3]
         fresh[use] = False
-    f = np.flatnonzero(fresh)
+        f = np.flatnonzero(fresh)
+        pf, nf, dfi, tf = p[f], n[f], di[f], t[f]
     if len(f):
-        pf, nf, dfi = p[f], n[f], di[f]
         dl = np.sqrt(np.einsum("ij,ij->i", dfi, dfi))
         cos = np.abs(np.einsum("ij,ij->i", nf, dfi)) / dl
-        foot = t[f] * dl * np.float32(1.0 / rig.focal(cam)) / np.sqrt(np.maximum(cos, 0.05))
-        alb, glass[f] = shading.albedo(mesh, bank, tri[f], pf, foot)
+        foot = tf * dl * np.float32(1.0 / rig.focal(cam)) / np.sqrt(np.maximum(cos, 0.05))
+        alb, gl = shading.albedo(mesh, bank, tri[f] if reference is not None else tri, pf, foot)
+        glass[f] = gl
         lit = np.ones(len(f), np.float32)
         if shadows:
             sun = world.sun.astype(np.float32)

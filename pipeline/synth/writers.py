@@ -11,8 +11,8 @@ Layout under ``OUT`` (what :mod:`pipeline.kitti.layouts` reads)::
     SYNTHETIC.md  figure.png  synth_manifest.json
 
 Object frame ``NNNNNN`` of drive d is the depth-completion frame d / k (k counted from the first pose of the
-drive, so the first is ``gt_window``, like KITTI's 0000000005); object train / val are the depth-completion
-train / val drives. Everything is written into ``OUT.partial`` and renamed to ``OUT`` when complete; each
+drive, so the first is ``gt_window``: the scans before it feed its ground truth, as KITTI's drives start at
+0000000005); object train / val are the depth-completion train / val drives. Everything is written into ``OUT.partial`` and renamed to ``OUT`` when complete; each
 finished work unit leaves a record, so a killed run resumes where it stopped, and never looks finished.
 """
 

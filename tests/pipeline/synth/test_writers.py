@@ -186,6 +186,7 @@ def _tree_hashes(root: Path, sub: str) -> dict[str, str]:
             for p in sorted((root / sub).rglob("*")) if p.is_file()}
 
 
+@pytest.mark.slow
 def test_same_seed_same_bytes_across_threads_and_chunks(tiny_root, tiny_seed, tmp_path):
     """Re-render two frames of a val drive with 2 ray-casting threads, and sequence 01 frames 3..6 as a work
     unit of their own (so the world is culled differently), in this process: every file equals the session's
@@ -213,6 +214,7 @@ def test_finished_tree_is_reused_and_other_content_refused(tiny_root, tiny_seed,
         render_world(tmp_path / "x", preset="tiny", seed=tiny_seed, progress=False)
 
 
+@pytest.mark.slow
 def test_a_failed_run_never_looks_finished_and_resumes(tmp_path, monkeypatch):
     out = tmp_path / "w"
     calls = []
