@@ -39,7 +39,7 @@ test: install lint
 # (R40), on the embedded synthetic world (rendered on first use into data/synth/). Until detector weights are
 # shipped, --train trains each input's detector on the train split first (cached stages).
 run: install
-	$(VENV)/bin/pipeline run detection --split val --workers 2 --train
+	$(VENV)/bin/pipeline run detection --split val --workers 2
 
 bench: install
 	mkdir -p results

@@ -159,7 +159,8 @@ def run_postprocess_sweep(args: argparse.Namespace) -> int:
     table = _table(["threshold", "kept GT points %", "RMSE mm", "paper (KITTI): kept % / RMSE mm"],
                    [[n, f"{v['kept_gt_pct']:.2f}", f"{v['rmse_mm']:.1f}", f"{PAPER_PP[n][0]} / {PAPER_PP[n][1]}"]
                     for n, v in res.items()])
-    md = (f"# Post-processing sweep (paper Table 5)\n\nData: {src.label}. The paper's column is its KITTI result.\n\n"
+    md = (f"# Post-processing sweep (paper Table 5)\n\nData: {src.label}. The paper's column is its KITTI result.\n"
+          "RMSE is pooled over all kept GT pixels of the split (`pipeline run completion` averages per frame).\n\n"
           + table + "\n")
     _write(args.out / "completion" / "postprocess-sweep", summary, md)
     return 0
