@@ -3,7 +3,7 @@
 # ORB-SLAM3 (pyorbslam3) monocular, stereo and RGB-D with sparse LiDAR depth and DenseLiDAR depth before and
 # after post-processing; 5 runs per mode on CPU (the paper used 25); ORB-SLAM2's KITTI settings for the ORB
 # extractor and ThDepth; frames fed at the sequence's rate as ORB-SLAM's KITTI examples do. The vocabulary is
-# the project's own DBoW2 tree (k 10, L 4) built once from the synthetic world's other sequence and cached;
+# the project's own DBoW2 tree (k 10, L 6, like ORBvoc.txt) built once from the synthetic world's other sequence and cached;
 # give ORB-SLAM's ORBvoc.txt with slam.vocabulary (or $PYORBSLAM3_VOCAB) to use that instead.
 name: slam_default
 data:
@@ -17,7 +17,7 @@ completion:
 slam:
   vocabulary: null
   vocab_k: 10
-  vocab_levels: 4
+  vocab_levels: 6
   vocab_images: 60
   vocab_seed: 0
   runs: 5

@@ -36,10 +36,15 @@ def save_depth_panels(path: os.PathLike | str, panels: Sequence[tuple[str, np.nd
                       max_m: float = 80.0, err_max_m: float = 5.0) -> None:
     """One column of panels ``(caption, array, kind)``; kind ``rgb`` (H, W, 3 uint8), ``depth`` [m] or ``error`` [m]."""
     plt = _plt()
-    fig, axes = plt.subplots(len(panels), 1, figsize=(12, 2.1 * len(panels)), squeeze=False)
+    h, w = np.asarray(panels[0][1]).shape[:2]
+    # figure width from the image aspect, so every panel (colour bar or not) fills the same column width
+    fig, axes = plt.subplots(len(panels), 1, figsize=(1.9 * w / max(h, 1) + 1.2, 2.1 * len(panels)),
+                             squeeze=False, layout="constrained")
     for ax, (caption, arr, kind) in zip(axes[:, 0], panels):
         if kind == "rgb":
             ax.imshow(arr)
+            # an invisible colour bar keeps the RGB panel as wide as the depth panels below it
+            fig.colorbar(plt.cm.ScalarMappable(), ax=ax, fraction=0.015, pad=0.01).ax.set_visible(False)
         elif kind == "depth":
             im = ax.imshow(np.where(arr > 0, arr, np.nan), cmap="turbo", vmin=0, vmax=max_m, interpolation="nearest")
             ax.set_facecolor("black")
@@ -53,7 +58,6 @@ def save_depth_panels(path: os.PathLike | str, panels: Sequence[tuple[str, np.nd
         ax.set_yticks([])
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=90)
     plt.close(fig)
@@ -86,7 +90,6 @@ def save_bev_clouds(path: os.PathLike | str, clouds: Sequence[tuple[str, np.ndar
         ax.set_ylabel("z [m]")
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=90)
     plt.close(fig)

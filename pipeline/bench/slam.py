@@ -6,7 +6,7 @@ scans); otherwise a generated scene: a procedurally textured wall 12 m ahead ove
 (:mod:`slam.planar`), seen by a KITTI-like rig (ORB-SLAM2's KITTI 00-02 intrinsics and baseline) driving
 0.1 m a frame forward (and 0.03 m sideways, 0.1 deg a frame of yaw), 60 frames, rendered with exact depth.
 ``orbslam_bench_synth_world`` says which (1 = the synthetic world, 0 = the generated scene). The vocabulary
-is the project's own (k 10, L 4) built once from procedural textures and cached in ``results/cache/slam``.
+is the project's own (k 10, L 6, as the runs use) built once from procedural textures and cached in ``results/cache/slam``.
 Each mode runs once in its child process, without pacing (frames are fed as fast as ORB-SLAM takes them,
 local mapping running alongside on the same cores). A figure is 1 / mean track time over the frames after
 the first (the map is created on the first), ``None`` when the run failed. Target (issue 7): at least 10 Hz,
@@ -74,7 +74,7 @@ def measure() -> dict[str, float | None]:
     from slam.settings import settings_from_calib, write_settings
     from slam.vocabulary import default_vocabulary
 
-    voc = default_vocabulary(CACHE, _vocabulary_images, key="procedural-textures-v1", k=10, levels=4)
+    voc = default_vocabulary(CACHE, _vocabulary_images, key="procedural-textures-v2", k=10, levels=6)
     figures: dict[str, float | None] = {}
     synth = synth_sequence()
     with tempfile.TemporaryDirectory(prefix="bench_slam_") as tmp:

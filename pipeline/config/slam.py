@@ -23,7 +23,10 @@ class SlamConfig:
         vocabulary: a DBoW2 text vocabulary (e.g. ORB-SLAM's ``ORBvoc.txt``); None: ``$PYORBSLAM3_VOCAB`` if
             set, else the project's own, built once from the data's images (``vocab_*``) and cached.
             Nothing is ever downloaded.
-        vocab_k, vocab_levels: branching factor and depth of the built vocabulary (k 10, L 4: 10^4 words).
+        vocab_k, vocab_levels: branching factor and depth of the built vocabulary (k 10, L 6 as ORB-SLAM's own
+            ORBvoc.txt). ORB-SLAM indexes features 4 levels above the words (its BoW matching, which
+            monocular triangulation and relocalisation rely on, compares only features under one such node):
+            with L <= 4 every feature falls under the root and monocular tracking is lost within frames.
         vocab_images: training images of the built vocabulary, taken evenly from the sequences other than the
             one evaluated (from the evaluated one when it is the only one).
         vocab_seed: seed of its k-means++ seeding.
@@ -47,7 +50,7 @@ class SlamConfig:
 
     vocabulary: Optional[str] = None
     vocab_k: int = field(default=10, metadata={"min": 2, "max": 20})
-    vocab_levels: int = field(default=4, metadata={"min": 1, "max": 10})
+    vocab_levels: int = field(default=6, metadata={"min": 1, "max": 10})
     vocab_images: int = field(default=60, metadata={"min": 1})
     vocab_seed: int = field(default=0, metadata={"min": 0})
     runs: int = field(default=5, metadata={"min": 1, "max": 1000})

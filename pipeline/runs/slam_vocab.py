@@ -16,7 +16,9 @@ def register(groups) -> None:
                    help="image files (quote the pattern; ** matches folders recursively)")
     p.add_argument("--out", required=True, type=Path, metavar="FILE", help="vocabulary file to write")
     p.add_argument("--k", type=int, default=10, help="branching factor, 2..20 (default: %(default)s)")
-    p.add_argument("--levels", type=int, default=4, help="tree depth L, 1..10 (default: %(default)s)")
+    p.add_argument("--levels", type=int, default=6,
+                   help="tree depth L, 1..10 (default: %(default)s, as ORBvoc.txt; ORB-SLAM matches features under "
+                        "the nodes 4 levels above the words, so L <= 4 leaves one node and monocular tracking fails)")
     p.add_argument("--features", type=int, default=2000, help="ORB features per image (default: %(default)s)")
     p.add_argument("--seed", type=int, default=0, help="seed of the k-means++ seeding (default: %(default)s)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
