@@ -32,9 +32,10 @@ def colorize_depth(depth_m: np.ndarray, max_m: float = 80.0) -> np.ndarray:
     return rgb
 
 
-def save_depth_panels(path: os.PathLike | str, panels: Sequence[tuple[str, np.ndarray, str]], title: str = "",
-                      max_m: float = 80.0, err_max_m: float = 5.0) -> None:
-    """One column of panels ``(caption, array, kind)``; kind ``rgb`` (H, W, 3 uint8), ``depth`` [m] or ``error`` [m]."""
+def depth_panels_figure(panels: Sequence[tuple[str, np.ndarray, str]], title: str = "", max_m: float = 80.0,
+                        err_max_m: float = 5.0):
+    """A matplotlib figure of one column of panels ``(caption, array, kind)``; kind ``rgb`` (H, W, 3 uint8),
+    ``depth`` [m, fixed scale 0..``max_m``] or ``error`` [m, -``err_max_m``..``err_max_m``]."""
     plt = _plt()
     h, w = np.asarray(panels[0][1]).shape[:2]
     # figure width from the image aspect, so every panel (colour bar or not) fills the same column width
@@ -58,6 +59,14 @@ def save_depth_panels(path: os.PathLike | str, panels: Sequence[tuple[str, np.nd
         ax.set_yticks([])
     if title:
         fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def save_depth_panels(path: os.PathLike | str, panels: Sequence[tuple[str, np.ndarray, str]], title: str = "",
+                      max_m: float = 80.0, err_max_m: float = 5.0) -> None:
+    """Write :func:`depth_panels_figure` to ``path`` (atomically)."""
+    plt = _plt()
+    fig = depth_panels_figure(panels, title, max_m, err_max_m)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=90)
     plt.close(fig)
