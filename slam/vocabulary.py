@@ -53,6 +53,10 @@ VOCAB_ENV = "PYORBSLAM3_VOCAB"
 _POPCOUNT = np.array([bin(i).count("1") for i in range(256)], dtype=np.uint8)
 
 
+ORBSLAM_LEVELS_UP = 4
+"""ORB-SLAM's ``Frame::ComputeBoW`` / ``KeyFrame::ComputeBoW`` build the feature vector 4 levels above the words."""
+
+
 # ----------------------------------------------------------------------------------------- data type
 @dataclass(frozen=True)
 class Vocabulary:
@@ -102,6 +106,21 @@ class Vocabulary:
     def word_nodes(self) -> np.ndarray:
         """(W,) node ids of the words, in word-id order (DBoW2 numbers words in node-id order)."""
         return np.flatnonzero(self.is_leaf)
+
+    def node_levels(self) -> np.ndarray:
+        """(N,) int64 depth of every node (root 0; parents come before their children in node order)."""
+        lv = np.zeros(self.n_nodes, np.int64)
+        for i in range(1, self.n_nodes):
+            lv[i] = lv[self.parents[i]] + 1
+        return lv
+
+    def bow_index_nodes(self, levels_up: int = ORBSLAM_LEVELS_UP) -> int:
+        """How many groups ORB-SLAM's BoW matching sorts a frame's features into: the nodes ``levels_up`` levels
+        above the words (its ``ComputeBoW`` uses 4), the root alone when the tree is not deeper than that.
+        Monocular tracking needs many (its map points are triangulated from BoW matches): ORBvoc.txt (k 10,
+        L 6) has 100; a tree with L <= 4 has 1 and ORB-SLAM loses a monocular map within frames."""
+        level = max(self.levels - levels_up, 0)
+        return int((self.node_levels() == level).sum())
 
     def children(self) -> list[np.ndarray]:
         """Children node ids of every node, in node-id order."""
@@ -244,7 +263,7 @@ def kmedians(descriptors: np.ndarray, k: int, rng: np.random.Generator,
 
 
 # ----------------------------------------------------------------------------------------- building
-def build_vocabulary(descriptors_per_image: Sequence[np.ndarray], k: int = 10, levels: int = 4,
+def build_vocabulary(descriptors_per_image: Sequence[np.ndarray], k: int = 10, levels: int = 6,
                      seed: int = 0, progress: Optional[Callable[[int], None]] = None) -> Vocabulary:
     """Build a DBoW2 vocabulary from the ORB descriptors of a set of training images.
 
@@ -355,7 +374,7 @@ def orb_descriptors(image: np.ndarray, n_features: int = 2000) -> np.ndarray:
     return np.ascontiguousarray(desc, dtype=np.uint8)
 
 
-def build_vocabulary_from_images(images: Iterable[np.ndarray | PathLike], k: int = 10, levels: int = 4,
+def build_vocabulary_from_images(images: Iterable[np.ndarray | PathLike], k: int = 10, levels: int = 6,
                                  n_features: int = 2000, seed: int = 0,
                                  progress: bool = False) -> Vocabulary:
     """Extract ORB descriptors from images (arrays or image files) and build a vocabulary from them."""
@@ -489,7 +508,7 @@ def resolve_vocabulary(configured: Optional[PathLike] = None) -> Optional[Path]:
 
 
 def default_vocabulary(cache_dir: PathLike, images: Callable[[], Iterable[np.ndarray | PathLike]],
-                       key: str = "default", k: int = 10, levels: int = 4, n_features: int = 2000, seed: int = 0,
+                       key: str = "default", k: int = 10, levels: int = 6, n_features: int = 2000, seed: int = 0,
                        progress: bool = False) -> Path:
     """The project's own vocabulary, built once from ``images()`` and cached in ``cache_dir``.
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import glob
+import sys
 from pathlib import Path
 
 
@@ -27,7 +28,7 @@ def register(groups) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from pipeline.errors import DataError
-    from slam.vocabulary import build_vocabulary_from_images, write_vocabulary
+    from slam.vocabulary import ORBSLAM_LEVELS_UP, build_vocabulary_from_images, write_vocabulary
 
     files = sorted(glob.glob(args.images, recursive=True))
     if not files:
@@ -37,4 +38,8 @@ def run(args: argparse.Namespace) -> int:
     write_vocabulary(args.out, voc)
     print(f"{args.out}: {voc.n_words} words, {voc.n_nodes - 1} nodes (k {voc.k}, L {voc.levels}) "
           f"from {len(files)} images")
+    if voc.bow_index_nodes() < 2:
+        print(f"warning: ORB-SLAM matches features by BoW under the nodes {ORBSLAM_LEVELS_UP} levels above the "
+              f"words; with L {voc.levels} that is the root alone, and monocular tracking will fail (use "
+              f"--levels {ORBSLAM_LEVELS_UP + 2})", file=sys.stderr)
     return 0

@@ -79,9 +79,8 @@ def test_tree_structure_and_idf_by_hand(rng):
     a, _ = _noisy_clusters(rng, centres[:2], per=30, flips=6)   # image A: clusters 0 and 1
     b, _ = _noisy_clusters(rng, centres[1:], per=30, flips=6)   # image B: clusters 1 and 2
     voc = build_vocabulary([a, b], k=3, levels=2, seed=0)
-    depth = np.zeros(voc.n_nodes, dtype=int)
-    for i in range(1, voc.n_nodes):
-        depth[i] = depth[voc.parents[i]] + 1
+    depth = voc.node_levels()
+    assert depth[0] == 0 and (depth[1:][voc.parents[1:] == 0] == 1).all()
     assert (depth[voc.is_leaf] == 2).all()                       # every word at depth L
     assert np.bincount(voc.parents[1:], minlength=voc.n_nodes).max() <= 3
     assert (voc.weights[~voc.is_leaf] == 0).all()
@@ -130,14 +129,27 @@ def test_read_vocabulary_rejects_malformed(tmp_path, text, match):
         read_vocabulary(p)
 
 
-def test_cli_builds_a_vocabulary(tmp_path, kitti_samples):
+def test_cli_builds_a_vocabulary(tmp_path, kitti_samples, capsys):
     out = tmp_path / "voc.txt"
     pattern = str(kitti_samples / "object/training/image_2/*.png")
     assert cli_main(["slam", "vocab", "--images", pattern, "--out", str(out), "--k", "3", "--levels", "2",
                      "--no-progress"]) == 0
     voc = read_vocabulary(out)
     assert (voc.k, voc.levels, voc.n_words) == (3, 2, 9)
+    assert "monocular tracking will fail" in capsys.readouterr().err  # L 2: ORB-SLAM's BoW index is the root
     assert cli_main(["slam", "vocab", "--images", str(tmp_path / "none/*.png"), "--out", str(out)]) == 2
+
+
+def test_bow_index_nodes_counts_the_groups_orbslam_matches_in(rng):
+    """ORB-SLAM groups features by the nodes 4 levels above the words: the root for L <= 4, k^(L-4) nodes of a
+    full tree beyond (ORBvoc.txt: k 10, L 6 -> 100)."""
+    desc = rng.integers(0, 256, size=(800, 32), dtype=np.uint8)  # no structure: every split has k children
+    shallow = build_vocabulary([desc], k=2, levels=4, seed=0)
+    deep = build_vocabulary([desc], k=2, levels=6, seed=0)
+    assert shallow.bow_index_nodes() == 1
+    assert deep.bow_index_nodes() == int((deep.node_levels() == 2).sum())
+    assert deep.bow_index_nodes() == 4  # k 2: four nodes at depth 6 - 4 = 2
+    assert deep.bow_index_nodes(levels_up=6) == 1
 
 
 def test_resolve_and_default_vocabulary(tmp_path, monkeypatch, small_vocab, kitti_samples):
