@@ -15,8 +15,6 @@ import argparse
 import hashlib
 import json
 import logging
-import multiprocessing as mp
-import os
 import platform
 import sys
 import time
@@ -231,8 +229,9 @@ def map_frames(
                 out.append((it, fn(it)))
                 bar.update(1)
         else:
-            ctx = mp.get_context("spawn" if os.name != "posix" else "fork")
-            with ctx.Pool(min(workers, len(todo))) as pool:
+            from pipeline.procutil import worker_pool
+
+            with worker_pool(min(workers, len(todo))) as pool:
                 for it, res in zip(todo, pool.imap(_call, [(fn, it) for it in todo])):
                     out.append((it, res))
                     bar.update(1)

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import multiprocessing as mp
 import os
 import shutil
 import time
@@ -35,6 +34,7 @@ from pipeline.errors import DataError
 from pipeline.fsutil import write_text_atomic
 from pipeline.kitti import calib as kcalib
 from pipeline.kitti import files as kfiles
+from pipeline.procutil import worker_pool
 from pipeline.synth.detections import GtObject, simulate_detections
 from pipeline.synth.presets import DEFAULT_SENSORS, SensorConfig, SynthPreset, get_preset, load_sensors
 from pipeline.synth.render import (
@@ -353,20 +353,10 @@ def render_world(out: Path, preset: str | SynthPreset = "default", seed: int = 0
                 bar.update(j.frames)
         else:
             by_name = {j.name: j for j in todo}
-            ctx = mp.get_context("spawn")
-            env = {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
-            os.environ.update({k: "1" for k in env})
-            try:
-                with ctx.Pool(min(workers, len(todo))) as pool:
-                    for name, recs in pool.imap_unordered(run_job, [(req, j, str(partial), 1) for j in todo]):
-                        records += recs
-                        bar.update(by_name[name].frames)
-            finally:
-                for k, v in env.items():
-                    if v is None:
-                        os.environ.pop(k, None)
-                    else:
-                        os.environ[k] = v
+            with worker_pool(min(workers, len(todo))) as pool:
+                for name, recs in pool.imap_unordered(run_job, [(req, j, str(partial), 1) for j in todo]):
+                    records += recs
+                    bar.update(by_name[name].frames)
     finally:
         bar.close()
     rig = Rig(req.sensors)

@@ -1,0 +1,36 @@
+"""Worker process pools for per-frame work: spawned (never forked) children, one compute thread each.
+
+Forking a process that already runs threads (torch's and OpenMP's pools, open3d's TBB workers, a finished
+renderer's pool) copies their locks in whatever state they are in, and a child that needs one waits forever:
+``pipeline run detection`` hung this way right after rendering the embedded world. Spawned children start
+a fresh interpreter; the work must be picklable top-level functions and data.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from contextlib import contextmanager
+from typing import Iterator
+
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+"""Environment variables that size the BLAS / OpenMP thread pools of the children (set to 1 while they start)."""
+
+
+@contextmanager
+def worker_pool(processes: int) -> Iterator[mp.pool.Pool]:
+    """A ``spawn`` pool of ``processes`` workers whose BLAS / OpenMP pools have one thread (the parallelism is
+    the processes); the parent's environment is restored when the pool has started."""
+    ctx = mp.get_context("spawn")
+    saved = {k: os.environ.get(k) for k in THREAD_VARS}
+    os.environ.update({k: "1" for k in THREAD_VARS})
+    try:
+        pool = ctx.Pool(processes)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    with pool:
+        yield pool
