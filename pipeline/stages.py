@@ -29,6 +29,7 @@ from tqdm import tqdm
 from pipeline.config import config_hash, dump_yaml
 from pipeline.errors import DataError
 from pipeline.fsutil import write_text_atomic
+from pipeline.procutil import worker_pool
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -229,8 +230,6 @@ def map_frames(
                 out.append((it, fn(it)))
                 bar.update(1)
         else:
-            from pipeline.procutil import worker_pool
-
             with worker_pool(min(workers, len(todo))) as pool:
                 for it, res in zip(todo, pool.imap(_call, [(fn, it) for it in todo])):
                     out.append((it, res))
