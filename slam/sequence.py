@@ -68,6 +68,19 @@ def _names(indices: Sequence[int], limit: int = 5) -> str:
     return shown + (f", ... ({len(indices)} in all)" if len(indices) > limit else "")
 
 
+def check_depth_pngs(folder: Path, ids: Sequence[int], width: int, height: int) -> None:
+    """``DataError`` unless ``folder/NNNNNN.png`` of every frame in ``ids`` is a 16-bit single-channel PNG of
+    ``width`` x ``height`` (headers only; the files must exist)."""
+    for i in ids:
+        p = Path(folder) / f"{int(i):06d}.png"
+        info = read_png_info(p)
+        if info.bit_depth != 16 or info.channels != 1:
+            raise DataError(f"depth PNG must be 16-bit single-channel, got {info.bit_depth}-bit with "
+                            f"{info.channels} channel(s)", p)
+        if (info.width, info.height) != (width, height):
+            raise DataError(f"depth PNG is {info.width}x{info.height}, the images are {width}x{height}", p)
+
+
 def _sequence_inputs(seq_dir: Path) -> tuple[Path, np.ndarray]:
     if not seq_dir.is_dir():
         raise DataError("sequence folder not found", seq_dir)
@@ -172,14 +185,7 @@ def export_rgbd_sequence(seq_dir: PathLike, out_dir: PathLike, depth: DepthSourc
         if missing:
             raise DataError(f"depth PNGs missing for {len(missing)} of {len(ids)} frames: {_names(missing)}",
                             depth_dir)
-        for i in ids:
-            p = depth_dir / f"{i:06d}.png"
-            d_info = read_png_info(p)
-            if d_info.bit_depth != 16 or d_info.channels != 1:
-                raise DataError(f"depth PNG must be 16-bit single-channel, got {d_info.bit_depth}-bit with "
-                                f"{d_info.channels} channel(s)", p)
-            if (d_info.width, d_info.height) != (width, height):
-                raise DataError(f"depth PNG is {d_info.width}x{d_info.height}, the images are {width}x{height}", p)
+        check_depth_pngs(depth_dir, ids, width, height)
 
     settings = settings_from_calib(read_odometry_calib(calib_path), width, height, **settings_overrides)
     for i in ids:

@@ -264,17 +264,10 @@ def needed_sources(modes: Sequence[str], given: dict[str, Path]) -> list[str]:
 
 def check_depth_folder(folder: Path, ids: np.ndarray, width: int, height: int) -> None:
     """A user's depth folder: a 16-bit single-channel PNG of the image size for every frame."""
-    from pipeline.kitti.files import read_png_info
+    from slam.sequence import check_depth_pngs
 
     _require_frames(folder, ids, ".png", "depth PNGs")
-    for i in ids:
-        p = folder / f"{int(i):06d}.png"
-        info = read_png_info(p)
-        if info.bit_depth != 16 or info.channels != 1:
-            raise DataError(f"depth PNG must be 16-bit single-channel, got {info.bit_depth}-bit with "
-                            f"{info.channels} channel(s)", p)
-        if (info.width, info.height) != (width, height):
-            raise DataError(f"depth PNG is {info.width}x{info.height}, the images are {width}x{height}", p)
+    check_depth_pngs(folder, ids, width, height)
 
 
 # ----------------------------------------------------------------------------------------- depth stages
