@@ -14,6 +14,7 @@ from typing import Optional, Sequence
 
 from pipeline import __version__
 from pipeline.errors import DataError
+from pipeline.procutil import avoid_transparent_hugepages
 
 GROUPS = {
     "data": "inspect and generate KITTI-layout data (check, synth)",
@@ -54,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    avoid_transparent_hugepages()  # before the subcommands import NumPy (see pipeline.procutil)
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "group", None):

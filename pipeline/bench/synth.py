@@ -19,7 +19,7 @@ def _time_job(kind: str, frames: int) -> float:
     from pipeline.synth.presets import get_preset, load_sensors
     from pipeline.synth.writers import Job, Request, run_job
 
-    preset = replace(get_preset("default"), frames_per_drive=frames, odometry_frames=frames)
+    preset = replace(get_preset("default"), frames_per_drive=frames, odometry_frames=frames, later_sequence_frames=0)
     req = Request(preset, 12345, None, load_sensors())
     w = preset.gt_window
     job = Job("drive", 0, w, w + frames) if kind == "drive" else Job("sequence", 1, 0, frames)

@@ -29,6 +29,7 @@ through evo's plotting) and ``O/figures/per_length_<mode>.png`` (the devkit's er
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import logging
 import math
@@ -428,7 +429,10 @@ def vocabulary_for(cfg: SlamConfig, src: DataSource, root: Path, seq: str, cache
         raise DataError("no colour images to build a vocabulary from", root / "sequences")
     pick = [files[int(j)] for j in np.unique(np.linspace(0, len(files) - 1, min(cfg.vocab_images, len(files)))
                                             .round().astype(int))]
-    key = f"{src.label}|sequences={','.join(train)}|images={len(pick)}|v1"
+    # the picked files' names and sizes stand for their content: a re-rendered world or another tree at the
+    # same path builds a new vocabulary (hashing the images would read them all on every run)
+    files_id = hashlib.sha256("".join(f"{p.name}:{p.stat().st_size};" for p in pick).encode()).hexdigest()[:16]
+    key = f"{src.label}|sequences={','.join(train)}|images={len(pick)}|files={files_id}|v1"
     log.info("vocabulary: the project's own (k %d, L %d) from %d images of sequence(s) %s, cached in %s",
              cfg.vocab_k, cfg.vocab_levels, len(pick), ", ".join(train), cache_dir)
     return default_vocabulary(cache_dir, lambda: pick, key=key, k=cfg.vocab_k, levels=cfg.vocab_levels,

@@ -107,6 +107,62 @@ class Mesh:
         return self.vertices.min(axis=0), self.vertices.max(axis=0)
 
 
+@dataclass(frozen=True)
+class TriangleAttributes:
+    """What shading reads per triangle (by index): material, instance id, colour, parameter, texture affine."""
+
+    material: np.ndarray  # (T,) uint8
+    instance: np.ndarray  # (T,) int32
+    color: np.ndarray  # (T, 3) float32
+    param: np.ndarray  # (T,) int16
+    tex_affine: np.ndarray  # (T, 2, 4) float32, see Mesh.tex_affine
+
+
+class TriangleTable:
+    """Per-triangle attributes and unit normals of a fixed mesh followed by a changing one, kept in buffers.
+
+    :meth:`set_tail` overwrites the changing part in place (the buffers grow when it outgrows them), so the
+    fixed part's thousands of rows are not copied again for every instant; :attr:`attributes` and
+    :attr:`normals` are views valid until the next :meth:`set_tail`.
+    """
+
+    def __init__(self, head: Mesh, head_normals: np.ndarray, capacity: int = 16384):
+        self.n_head = len(head)
+        self._alloc(self.n_head + capacity)
+        self._fill(0, head, head_normals)
+        self.set_tail(Mesh.empty(), np.zeros((0, 3), np.float32))
+
+    def _alloc(self, rows: int, keep: int = 0) -> None:
+        old = getattr(self, "_buf", None)
+        shapes = {"material": ((), np.uint8), "instance": ((), np.int32), "color": ((3,), np.float32),
+                  "param": ((), np.int16), "tex_affine": ((2, 4), np.float32), "normals": ((3,), np.float32)}
+        self._buf = {k: np.empty((rows, *shape), dt) for k, (shape, dt) in shapes.items()}
+        if old is not None:
+            for k in self._buf:
+                self._buf[k][:keep] = old[k][:keep]
+
+    def _fill(self, start: int, mesh: Mesh, normals: np.ndarray) -> None:
+        stop = start + len(mesh)
+        b = self._buf
+        b["material"][start:stop] = mesh.material
+        b["instance"][start:stop] = mesh.instance
+        b["color"][start:stop] = mesh.color
+        b["param"][start:stop] = mesh.param
+        b["tex_affine"][start:stop] = mesh.tex_affine
+        b["normals"][start:stop] = normals
+
+    def set_tail(self, mesh: Mesh, normals: np.ndarray) -> None:
+        """Make ``mesh`` (with its unit normals (T, 3)) the changing part."""
+        n = self.n_head + len(mesh)
+        if n > len(self._buf["material"]):
+            self._alloc(2 * n, keep=self.n_head)
+        self._fill(self.n_head, mesh, normals)
+        b = self._buf
+        self.attributes = TriangleAttributes(b["material"][:n], b["instance"][:n], b["color"][:n], b["param"][:n],
+                                             b["tex_affine"][:n])
+        self.normals = b["normals"][:n]
+
+
 def concat(meshes: Sequence[Mesh]) -> Mesh:
     """One mesh holding all of ``meshes`` (triangle order kept)."""
     meshes = [m for m in meshes if len(m)]

@@ -103,7 +103,8 @@ class SynthPreset:
     returns that disagree with stereo; the synthetic returns are cleaner, so 11 scans give about 28 % of the
     pixels here, 7 scans (``gt_window`` 3) about 19 %, as KITTI's real maps (18-21 % in the samples).
     Train drives give the object train split and depth-completion ``train``, val drives the object val
-    split and depth-completion ``val``.
+    split and depth-completion ``val``. Odometry sequence 00 has ``odometry_frames`` frames, the later ones
+    ``later_sequence_frames`` (0: as many).
     """
 
     name: str
@@ -112,6 +113,7 @@ class SynthPreset:
     frames_per_drive: int = field(metadata={"min": 1})
     odometry_sequences: int = field(default=2, metadata={"min": 0, "max": 99})
     odometry_frames: int = field(default=500, metadata={"min": 2})
+    later_sequence_frames: int = field(default=0, metadata={"min": 0})
     gt_window: int = field(default=3, metadata={"min": 0, "max": 20})
     chunk_frames: int = field(default=25, metadata={"min": 1})
     """Frames per work unit (each unit rebuilds its part of the world; smaller units balance workers)."""
@@ -120,12 +122,18 @@ class SynthPreset:
     def object_frames(self) -> int:
         return (self.train_drives + self.val_drives) * self.frames_per_drive
 
+    def sequence_frames(self, seq: int) -> int:
+        """Frames of odometry sequence ``seq``."""
+        return self.odometry_frames if seq == 0 or not self.later_sequence_frames else self.later_sequence_frames
+
 
 PRESETS: dict[str, SynthPreset] = {
     "tiny": SynthPreset("tiny", train_drives=2, val_drives=1, frames_per_drive=4, odometry_sequences=2,
                         odometry_frames=10, chunk_frames=10),
+    # sequence 00 is the SLAM demo's (500 frames, as the first 500 poses of KITTI's 00 for --trajectory);
+    # 01 gives the vocabulary's images and a second, shorter drive: 250 frames keep the render under 10 min
     "default": SynthPreset("default", train_drives=6, val_drives=2, frames_per_drive=50, odometry_sequences=2,
-                           odometry_frames=500, chunk_frames=25),
+                           odometry_frames=500, later_sequence_frames=250, chunk_frames=25),
     "large": SynthPreset("large", train_drives=40, val_drives=10, frames_per_drive=80, odometry_sequences=2,
                          odometry_frames=1100, chunk_frames=25),
 }

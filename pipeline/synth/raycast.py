@@ -16,7 +16,7 @@ from typing import Optional
 import numpy as np
 import open3d as o3d
 
-from pipeline.synth.meshes import Mesh, concat
+from pipeline.synth.meshes import Mesh, TriangleAttributes, TriangleTable
 
 
 def _scene(mesh: Mesh, nthreads: int) -> o3d.t.geometry.RaycastingScene:
@@ -29,7 +29,7 @@ def _scene(mesh: Mesh, nthreads: int) -> o3d.t.geometry.RaycastingScene:
 @dataclass(frozen=True)
 class Hits:
     """Nearest hits of N rays: distance ``t`` (N,) float32 in units of the ray direction's length (inf: none)
-    and triangle ``tri`` (N,) (-1: none), an index into :attr:`Caster.mesh`."""
+    and triangle ``tri`` (N,) (-1: none), an index into :attr:`Caster.mesh` and :attr:`Caster.normals`."""
 
     t: np.ndarray
     tri: np.ndarray
@@ -50,31 +50,37 @@ def face_normals(mesh: Mesh) -> np.ndarray:
 
 
 class Caster:
-    """Casts rays against a static mesh plus the dynamic mesh of one instant."""
+    """Casts rays against a static mesh plus the dynamic mesh of one instant.
+
+    Attributes:
+        mesh: :class:`TriangleAttributes` of the static triangles followed by the dynamic ones (the indices
+            ``Hits.tri`` refer to); normals: their unit normals (T, 3). Both are replaced by :meth:`set_dynamic`.
+    """
+
+    mesh: TriangleAttributes
+    normals: np.ndarray
 
     def __init__(self, static: Mesh, nthreads: int = 1):
         self.nthreads = nthreads
         self.static = static
         self._static_scene = _scene(static, nthreads) if len(static) else None
-        self._static_normals = face_normals(static)
+        self._table = TriangleTable(static, face_normals(static))
+        self.n_static = len(static)
         self.set_dynamic(Mesh.empty())
 
     def set_dynamic(self, dynamic: Mesh) -> None:
         """Replace the dynamic mesh (agents at one instant)."""
         self.dynamic = dynamic
         self._dyn_scene = _scene(dynamic, self.nthreads) if len(dynamic) else None
-        self.mesh = concat([self.static, dynamic]) if len(dynamic) else self.static
-        if len(dynamic):  # texture affines: the static part's are computed once
-            object.__setattr__(self.mesh, "_tex_affine", np.concatenate([self.static.tex_affine, dynamic.tex_affine]))
-        self.normals = np.concatenate([self._static_normals, face_normals(dynamic)])
-        self.n_static = len(self.static)
+        self._table.set_tail(dynamic, face_normals(dynamic))
+        self.mesh, self.normals = self._table.attributes, self._table.normals
 
     @staticmethod
-    def _rays(origins: np.ndarray, dirs: np.ndarray) -> o3d.core.Tensor:
+    def _rays(origins: np.ndarray, dirs: np.ndarray) -> np.ndarray:
         rays = np.empty((dirs.shape[0], 6), np.float32)
         rays[:, :3] = origins
         rays[:, 3:] = dirs
-        return o3d.core.Tensor(rays)
+        return rays
 
     def cast(self, origins: np.ndarray, dirs: np.ndarray, t_max: float = np.inf,
              dynamic_rays: Optional[np.ndarray] = None) -> Hits:
@@ -83,19 +89,23 @@ class Caster:
         ``dynamic_rays`` (indices) limits the cast against the dynamic mesh to those rays (the caller knows
         the others cannot reach an agent); None casts all.
         """
-        N = dirs.shape[0]
+        return self.cast_rays(self._rays(origins, dirs), t_max, dynamic_rays)
+
+    def cast_rays(self, rays: np.ndarray, t_max: float = np.inf, dynamic_rays: Optional[np.ndarray] = None) -> Hits:
+        """:meth:`cast` for rays already packed as (N, 6) float32 rows (origin, direction), C-contiguous (read in
+        place, not copied)."""
+        N = rays.shape[0]
         t = np.full(N, np.inf, np.float32)
         tri = np.full(N, -1, np.int64)
         if self._static_scene is not None:
-            r = self._static_scene.cast_rays(self._rays(origins, dirs), nthreads=self.nthreads)
+            r = self._static_scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.nthreads)
             t = r["t_hit"].numpy().copy()
             tri = r["primitive_ids"].numpy().astype(np.int64)
             tri[~np.isfinite(t)] = -1
         if self._dyn_scene is not None:
             sub = np.arange(N) if dynamic_rays is None else np.asarray(dynamic_rays)
             if len(sub):
-                o = origins if np.ndim(origins) == 1 else origins[sub]
-                r = self._dyn_scene.cast_rays(self._rays(o, dirs[sub]), nthreads=self.nthreads)
+                r = self._dyn_scene.cast_rays(o3d.core.Tensor.from_numpy(rays[sub]), nthreads=self.nthreads)
                 t1 = r["t_hit"].numpy().copy()
                 better = np.flatnonzero(t1 < t[sub])
                 t[sub[better]] = t1[better]
@@ -121,13 +131,13 @@ class Caster:
         if N == 0:
             return out
         if self._static_scene is not None:
-            out |= self._static_scene.test_occlusions(self._rays(origins, dirs), tnear=t_near, tfar=t_far,
+            out |= self._static_scene.test_occlusions(o3d.core.Tensor.from_numpy(self._rays(origins, dirs)), tnear=t_near, tfar=t_far,
                                                       nthreads=self.nthreads).numpy().astype(bool)
         if self._dyn_scene is not None:
             sub = np.arange(N) if dynamic_rays is None else np.asarray(dynamic_rays, dtype=np.int64)
             if len(sub):
                 o = origins if np.ndim(origins) == 1 else origins[sub]
-                dyn = self._dyn_scene.test_occlusions(self._rays(o, dirs[sub]), tnear=t_near, tfar=t_far,
+                dyn = self._dyn_scene.test_occlusions(o3d.core.Tensor.from_numpy(self._rays(o, dirs[sub])), tnear=t_near, tfar=t_far,
                                                       nthreads=self.nthreads).numpy().astype(bool)
                 out[sub] |= dyn
         return out
@@ -137,7 +147,7 @@ def cast_mesh_alone(mesh: Mesh, origins: np.ndarray, dirs: np.ndarray, nthreads:
     """(N,) bool: which rays hit ``mesh`` when nothing else is in the world (for occlusion levels)."""
     if len(mesh) == 0 or dirs.shape[0] == 0:
         return np.zeros(dirs.shape[0], bool)
-    r = _scene(mesh, nthreads).cast_rays(Caster._rays(origins, dirs), nthreads=nthreads)
+    r = _scene(mesh, nthreads).cast_rays(o3d.core.Tensor.from_numpy(Caster._rays(origins, dirs)), nthreads=nthreads)
     return np.isfinite(r["t_hit"].numpy())
 
 

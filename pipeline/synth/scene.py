@@ -389,6 +389,7 @@ class World:
     sun: np.ndarray  # (3,) unit vector towards the sun
     sidewalk_ok: np.ndarray  # (2, N) bool per path sample: right / left sidewalk present
     seed_words: tuple[int, ...] = field(default=())
+    _still: dict = field(default_factory=dict, repr=False, compare=False)  # poses of agents that never move
 
     def static_near(self, xy: np.ndarray, radius: float = CULL_RADIUS_M) -> Mesh:
         """Static triangles of the objects within ``radius`` of any of the points ``xy`` (K, 2)."""
@@ -407,32 +408,44 @@ class World:
         return agent.s0 + agent.speed * t
 
     def agents_at(self, t: float, center_xy: np.ndarray, radius: float) -> list[AgentPose]:
-        """Agents present at time ``t`` [s] within ``radius`` of ``center_xy``, posed in the world."""
+        """Agents present at time ``t`` [s] within ``radius`` of ``center_xy``, posed in the world (the pose of
+        an agent that never moves is computed once)."""
         out = []
         c = np.asarray(center_xy, dtype=np.float64)
         for a in self.agents:
             s = self.agent_s(a, t)
             if s < 0 or s > self.path.length:
                 continue
-            p, h = self.path.offset(np.array([s]), np.array([a.lateral]))
-            if np.linalg.norm(p[0] - c) > radius:
+            still = a.speed == 0 and a.follow is None
+            pose = self._still.get(a.index) if still else None
+            if pose is None:
+                p, h = self.path.offset(np.array([s]), np.array([a.lateral]))
+                if not still and np.linalg.norm(p[0] - c) > radius:
+                    continue
+                pose = self._pose(a, s, p, h)
+                if still:
+                    self._still[a.index] = pose
+            if np.linalg.norm(pose.t[:2] - c) > radius:
                 continue
-            heading = float(h[0]) + (0.0 if a.facing > 0 else np.pi)
-            z0 = 0.0
-            if a.on_sidewalk:
-                side = 0 if a.lateral < 0 else 1
-                k = min(int(round(s / PATH_STEP_M)), self.sidewalk_ok.shape[1] - 1)
-                z0 = XS.kerb_top if self.sidewalk_ok[side, k] else 0.0
-            local = agent_local_mesh(a, abs(s - a.s0))
-            lo, hi = local.bounds()
-            lo = lo - [BOX_PAD_M, BOX_PAD_M, 0.0]
-            hi = hi + BOX_PAD_M
-            R = M.rot_z(heading)
-            tw = np.array([p[0, 0], p[0, 1], z0])
-            mesh = local.transformed(R, tw).with_instance(a.instance)
-            out.append(AgentPose(a, mesh, R, tw, np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]]),
-                                 hi - lo))
+            out.append(pose)
         return out
+
+    def _pose(self, a: Agent, s: float, p: np.ndarray, h: np.ndarray) -> AgentPose:
+        """Agent ``a`` at arc length ``s``, at the offset point p (1, 2) with path heading h (1,)."""
+        heading = float(h[0]) + (0.0 if a.facing > 0 else np.pi)
+        z0 = 0.0
+        if a.on_sidewalk:
+            side = 0 if a.lateral < 0 else 1
+            k = min(int(round(s / PATH_STEP_M)), self.sidewalk_ok.shape[1] - 1)
+            z0 = XS.kerb_top if self.sidewalk_ok[side, k] else 0.0
+        local = agent_local_mesh(a, abs(s - a.s0))
+        lo, hi = local.bounds()
+        lo = lo - [BOX_PAD_M, BOX_PAD_M, 0.0]
+        hi = hi + BOX_PAD_M
+        R = M.rot_z(heading)
+        tw = np.array([p[0, 0], p[0, 1], z0])
+        mesh = local.transformed(R, tw).with_instance(a.instance)
+        return AgentPose(a, mesh, R, tw, np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]]), hi - lo)
 
 
 def _rng(words: tuple[int, ...], *more: int) -> np.random.Generator:

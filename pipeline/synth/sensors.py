@@ -31,13 +31,22 @@ from pipeline.synth.scene import VIEW_RANGE_M, World
 from pipeline.synth.textures import TextureBank
 
 
-def rotate(v: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """Rows of ``v`` (N, 3) float32 rotated by ``R`` (3, 3): v @ R.T, column by column (no BLAS threads)."""
+def rotate(v: np.ndarray, R: np.ndarray, out: Optional[np.ndarray] = None) -> np.ndarray:
+    """Rows of ``v`` (N, 3) float32 rotated by ``R`` (3, 3): v @ R.T, column by column (no BLAS threads), into
+    ``out`` (N, 3) if given."""
     R = np.asarray(R, np.float32)
-    out = np.empty_like(v)
+    out = np.empty_like(v) if out is None else out
     for i in range(3):
         out[:, i] = v[:, 0] * R[i, 0] + v[:, 1] * R[i, 1] + v[:, 2] * R[i, 2]
     return out
+
+
+def packed_rays(origin: np.ndarray, dirs: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """(N, 6) float32 rays: ``origin`` (3,) and the directions ``dirs`` (N, 3) rotated by ``R``."""
+    rays = np.empty((dirs.shape[0], 6), np.float32)
+    rays[:, :3] = origin
+    rotate(dirs, R, out=rays[:, 3:])
+    return rays
 
 
 class Rig:
@@ -71,8 +80,14 @@ class Rig:
 
     def camera_rays(self, cam: int, T_world_rect: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World origin (3,) and directions (H*W, 3) float32 of camera ``cam`` at ego pose ``T_world_rect``."""
+        o, rays = self.camera_ray_pack(cam, T_world_rect)
+        return o, rays[:, 3:]
+
+    def camera_ray_pack(self, cam: int, T_world_rect: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World origin (3,) and the (H*W, 6) rays (origin, direction) of :meth:`camera_rays`, as
+        :meth:`Caster.cast_rays` reads them."""
         o = T_world_rect[:3, :3] @ self.camera_center_rect(cam) + T_world_rect[:3, 3]
-        return o, rotate(self.pixel_dirs(cam), T_world_rect[:3, :3])
+        return o, packed_rays(o, self.pixel_dirs(cam), T_world_rect[:3, :3])
 
     def T_world_velo(self, T_world_rect: np.ndarray) -> np.ndarray:
         return T_world_rect @ self.calib.T_rect_velo
@@ -89,6 +104,16 @@ class Rig:
 
 
 # ----------------------------------------------------------------------------------------- camera
+LOD_SCALE = 0.6
+"""Texture footprint of a pixel relative to its size on the surface: a mip-level bias of log2(0.6) = -0.74,
+as real-time renderers sharpen their isotropic filtering."""
+LOD_SLANT_EXPONENT = 0.25
+"""On a surface seen at incidence cosine c the footprint grows as c^-0.25 (the two axes of the pixel's
+footprint are 1 and 1/c; their geometric mean, c^-0.5, blurred the short axis of the road and the grass). With
+(1, 0.5) the default world's frames gave 1254-5000 ORB keypoints (median 2910; real KITTI frames 4300-5000) and
+1.1 % of them fewer than 1500, all looking over the near road at a van or open grass."""
+
+
 @dataclass(frozen=True)
 class CameraImage:
     """One rendered camera frame.
@@ -231,9 +256,10 @@ def render_camera(caster: Caster, rig: Rig, cam: int, T_world_rect: np.ndarray, 
     ``make_reference``, this view as a reference (else None).
     """
     H, W = rig.image_shape
-    o, d = rig.camera_rays(cam, T_world_rect)
+    o, rays = rig.camera_ray_pack(cam, T_world_rect)
+    d = rays[:, 3:]
     dyn = None if agent_corners is None else box_pixels(agent_corners, T_world_rect, rig.calib.P[cam], (H, W))
-    hits = caster.cast(o, d, t_max=VIEW_RANGE_M, dynamic_rays=dyn)
+    hits = caster.cast_rays(rays, t_max=VIEW_RANGE_M, dynamic_rays=dyn)
     idx = np.flatnonzero(hits.hit)
     tri = hits.tri[idx]
     mesh = caster.mesh
@@ -258,7 +284,7 @@ def render_camera(caster: Caster, rig: Rig, cam: int, T_world_rect: np.ndarray, 
     if len(f):
         dl = np.sqrt(np.einsum("ij,ij->i", dfi, dfi))
         cos = np.abs(np.einsum("ij,ij->i", nf, dfi)) / dl
-        foot = tf * dl * np.float32(1.0 / rig.focal(cam)) / np.sqrt(np.maximum(cos, 0.05))
+        foot = tf * dl * np.float32(LOD_SCALE / rig.focal(cam)) / np.maximum(cos, 0.05) ** np.float32(LOD_SLANT_EXPONENT)
         alb, gl = shading.albedo(mesh, bank, tri[f] if reference is not None else tri, pf, foot)
         glass[f] = gl
         lit = np.ones(len(f), np.float32)
@@ -312,8 +338,9 @@ def scan_lidar(caster: Caster, rig: Rig, T_world_velo: np.ndarray, bank: Texture
     lid = rig.cfg.lidar
     d_velo = rig.lidar_dirs
     o = T_world_velo[:3, 3]
-    d = rotate(d_velo, T_world_velo[:3, :3])
-    hits = caster.cast(o, d, t_max=lid.max_range_m)
+    rays = packed_rays(o, d_velo, T_world_velo[:3, :3])
+    d = rays[:, 3:]
+    hits = caster.cast_rays(rays, t_max=lid.max_range_m)
     n_rays = len(d)
     # every random draw is made for every ray, so a scan's noise does not depend on what it hits
     u_drop = rng.random(n_rays, dtype=np.float32)

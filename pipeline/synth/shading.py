@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.synth.meshes import Material, Mesh
+from pipeline.synth.meshes import Material, Mesh, TriangleAttributes
 from pipeline.synth.textures import FACADE_STYLES, GROUND_VARIANTS, UPPER_VARIANTS, TextureBank
 
 SUN_STRENGTH = 1.0
@@ -40,7 +40,7 @@ def _hash01(*ints: np.ndarray) -> np.ndarray:
     return (h >> np.uint64(11)).astype(np.float64) / float(2 ** 53)
 
 
-def tex_coords(mesh: Mesh, tri: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def tex_coords(mesh: Mesh | TriangleAttributes, tri: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Texture coordinates (u, v) [m] of points p (N, 3) on triangles ``tri`` (N,)."""
     A = mesh.tex_affine[tri]  # (N, 2, 4)
     p = np.asarray(p, np.float32)
@@ -48,7 +48,7 @@ def tex_coords(mesh: Mesh, tri: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, 
     return uv[:, 0], uv[:, 1]
 
 
-def albedo(mesh: Mesh, bank: TextureBank, tri: np.ndarray, p: np.ndarray, footprint_m: np.ndarray,
+def albedo(mesh: Mesh | TriangleAttributes, bank: TextureBank, tri: np.ndarray, p: np.ndarray, footprint_m: np.ndarray,
            blend: bool = True, detail: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Albedo (N, 3) and glass fraction (N,) of hits ``tri`` (N,) at world points ``p`` (N, 3).
 
@@ -125,7 +125,7 @@ def _mean_albedo(bank: TextureBank, m: Material) -> np.ndarray:
     return (np.ones(3, np.float32) if name is None else bank[name].mean().astype(np.float32)) * np.float32(k)
 
 
-def _facade(mesh: Mesh, bank: TextureBank, tri: np.ndarray, u: np.ndarray, v: np.ndarray, fp: np.ndarray,
+def _facade(mesh: Mesh | TriangleAttributes, bank: TextureBank, tri: np.ndarray, u: np.ndarray, v: np.ndarray, fp: np.ndarray,
             tint: np.ndarray, blend: bool) -> tuple[np.ndarray, np.ndarray]:
     """Facade albedo: the style's ground-floor tile below ``ground_m``, bay tiles above; which variant of a
     tile a bay shows, and how bright its glass is, is a hash of (building, floor, bay)."""

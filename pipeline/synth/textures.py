@@ -179,9 +179,10 @@ def asphalt_tile(rng: np.random.Generator, n: int = 1024) -> np.ndarray:
     base = 0.20 + 0.030 * fractal_noise(rng, (n, n), 1.8, 3, 400) + 0.022 * fractal_noise(rng, (n, n), 0.5, 1.5, 8)
     stones = _speckle(rng, (n, n), 0.02, 0.8)
     pits = _speckle(rng, (n, n), 0.012, 0.7)
-    coarse = _speckle(rng, (n, n), 0.0035, 1.4)  # the coarser aggregate, 3-4 cm
-    dark = _speckle(rng, (n, n), 0.0025, 1.2)
-    g = base + 0.16 * stones - 0.09 * pits + 0.2 * coarse - 0.1 * dark
+    coarse = _speckle(rng, (n, n), 0.008, 1.4)  # the coarser aggregate, 3-4 cm
+    dark = _speckle(rng, (n, n), 0.006, 1.2)
+    chips = _speckle(rng, (n, n), 0.0005, 3.0)  # worn, light patches of binder and chippings, 6-10 cm
+    g = base + 0.16 * stones - 0.09 * pits + 0.28 * coarse - 0.12 * dark + 0.1 * chips
     patch = fractal_noise(rng, (n, n), 3.0, 30, n)
     g = np.where(patch > 1.1, g * 0.78, np.where(patch < -1.3, g * 1.15, g))  # crisp-edged repairs
     crack = _blur_wrap(_cracks(rng, n, 20, 800), 0.8)
@@ -250,14 +251,20 @@ def concrete_tile(rng: np.random.Generator, n: int = 512) -> np.ndarray:
 
 
 def grass_tile(rng: np.random.Generator, n: int = 1024) -> np.ndarray:
-    """Grass with blades and dry patches (1 cm a texel)."""
+    """Grass with blades, tufts and hollows, dry patches, bare soil and small flowers (1 cm a texel)."""
     blades = fractal_noise(rng, (n, n), 0.8, 1.5, 12, stretch=(0.3, 1.0))
     patches = fractal_noise(rng, (n, n), 2.5, 8, n)
-    g = np.clip(0.5 + 0.22 * blades, 0, 1)
+    tufts = fractal_noise(rng, (n, n), 1.2, 6, 50)  # tufts in light, hollows in shade: 5-50 cm
+    g = np.clip(0.5 + 0.2 * blades + 0.3 * tufts, 0.08, 1)
     green = np.stack([0.16 * g, 0.30 * g, 0.07 * g], axis=2)
     dry = np.stack([0.30 * g, 0.27 * g, 0.14 * g], axis=2)
     w = np.clip((patches - 0.6) * 1.5, 0, 1)[:, :, None]
-    return (green * (1 - w) + dry * w).astype(np.float32)
+    out = green * (1 - w) + dry * w
+    soil = _speckle(rng, (n, n), 0.0008, 4.0)[:, :, None]  # bare spots, 10-20 cm
+    out = out * (1 - soil) + soil * np.array([0.30, 0.24, 0.16]) * (0.75 + 0.25 * g[:, :, None])
+    flowers = _speckle(rng, (n, n), 0.0015, 0.8)[:, :, None]  # clover and daisies, 2-3 cm
+    out = out * (1 - flowers) + flowers * np.array([0.75, 0.75, 0.62])
+    return np.clip(out, 0, 1).astype(np.float32)
 
 
 def bark_tile(rng: np.random.Generator) -> np.ndarray:

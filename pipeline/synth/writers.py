@@ -50,7 +50,7 @@ from pipeline.synth.sensors import Rig
 from pipeline.synth.textures import texture_bank
 from pipeline.synth.trajectory import relative_poses
 
-SYNTH_VERSION = 1
+SYNTH_VERSION = 2
 MANIFEST = "synth_manifest.json"
 DRIVE_DATE = "2000_01_01"
 DETECTION_PREFIX = "dataset/KITTI/object/training/image_2"
@@ -81,26 +81,48 @@ class Request:
 
 @dataclass(frozen=True)
 class Job:
-    """A work unit: frames [start, stop) of drive or sequence ``index``."""
+    """A work unit: frames [start, stop) of drive or sequence ``index``; the static world is culled to the
+    frames of ``block`` (default: the unit's own), so the units of one block render the same pixels."""
 
     kind: str  # "drive" | "sequence"
     index: int
     start: int
     stop: int
+    block: Optional[tuple[int, int]] = None
+
+    @property
+    def cull_frames(self) -> np.ndarray:
+        a, b = self.block or (self.start, self.stop)
+        return np.arange(a, b)
 
     @property
     def name(self) -> str:
-        return f"{self.kind}{self.index:03d}_{self.start:05d}"
+        return f"{self.kind}{self.index:03d}_{self.start:05d}_{self.stop:05d}"
 
     @property
     def frames(self) -> int:
         return self.stop - self.start
 
 
+TAIL_PIECES = 5
+"""The last ``chunk_frames`` frames of each sequence are cut into this many units, so that the units handed out
+last are short and the workers finish together (culled as one block, so the pixels do not depend on the cut)."""
+
+
+def _chunks(start: int, stop: int, size: int) -> list[tuple[int, int]]:
+    return [(a, min(a + size, stop)) for a in range(start, stop, max(size, 1))]
+
+
 def plan_jobs(preset: SynthPreset) -> list[Job]:
-    """Work units: one per drive, sequences in chunks of ``chunk_frames``; the longest first."""
-    jobs = [Job("sequence", q, a, min(a + preset.chunk_frames, preset.odometry_frames))
-            for q in range(preset.odometry_sequences) for a in range(0, preset.odometry_frames, preset.chunk_frames)]
+    """Work units: one per drive, sequences in chunks of ``chunk_frames`` (the last one cut into
+    :data:`TAIL_PIECES`); the longest first."""
+    c = preset.chunk_frames
+    jobs = []
+    for q in range(preset.odometry_sequences):
+        n = preset.sequence_frames(q)
+        tail = max(n - c, 0)
+        jobs += [Job("sequence", q, a, b) for a, b in _chunks(0, tail, c)]
+        jobs += [Job("sequence", q, a, b, (tail, n)) for a, b in _chunks(tail, n, -(-(n - tail) // TAIL_PIECES))]
     w = preset.gt_window
     jobs += [Job("drive", d, w, w + preset.frames_per_drive) for d in range(preset.train_drives + preset.val_drives)]
     return sorted(jobs, key=lambda j: -j.frames * (1.5 if j.kind == "drive" else 1.0))
@@ -177,10 +199,10 @@ def _run_drive(req: Request, job: Job, root: Path, rig: Rig, nthreads: int) -> l
 def _run_sequence(req: Request, job: Job, root: Path, rig: Rig, nthreads: int) -> list[dict]:
     preset = req.preset
     traj = req.trajectory if job.index == 0 else None
-    setup = sequence_setup(req.seed, job.index, preset.odometry_frames, req.sensors.camera_height_m, traj)
+    setup = sequence_setup(req.seed, job.index, preset.sequence_frames(job.index), req.sensors.camera_height_m, traj)
     bank = texture_bank(req.seed)
     frames = np.arange(job.start, job.stop)
-    renderer = FrameRenderer(setup, rig, bank, frames, nthreads)
+    renderer = FrameRenderer(setup, rig, bank, job.cull_frames, nthreads)
     seq = root / "odometry" / "sequences" / f"{job.index:02d}"
     records = []
     for i in frames:
@@ -250,7 +272,7 @@ def _finish(req: Request, root: Path, records: list[dict], rig: Rig) -> dict:
         paths=np.array([f"{DETECTION_PREFIX}/{o}.png" for o, _ in rows], dtype=object))
     kfiles.write_rgb_detections(root / "object" / "rgb_detections" / "rgb_detection_val.txt", dets)
     for q in range(preset.odometry_sequences):
-        setup = sequence_setup(req.seed, q, preset.odometry_frames, req.sensors.camera_height_m,
+        setup = sequence_setup(req.seed, q, preset.sequence_frames(q), req.sensors.camera_height_m,
                                req.trajectory if q == 0 else None)
         seq = root / "odometry" / "sequences" / f"{q:02d}"
         kcalib.write_odometry_calib(seq / "calib.txt", rig.calib)

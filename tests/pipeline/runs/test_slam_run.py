@@ -282,3 +282,29 @@ def test_pace_factor_feeds_frames_slower(world, tmp_path):
     assert job["pace"] and [f[1] for f in job["frames"][:3]] == pytest.approx([0.0, 0.2, 0.4])
     assert list(read_poses(out / "slam/00/stereo/run_0.txt").frame_ids) == list(range(N))
     assert "1/2 of the sequence's rate" in (out / "slam/00/summary.md").read_text()
+
+
+def test_the_cached_vocabulary_follows_the_images(tmp_path, monkeypatch):
+    """Another world rendered at the same path (other images, same names) must not reuse the old vocabulary."""
+    import slam.vocabulary as V
+    from pipeline.config.slam import SlamConfig
+    from pipeline.runs.common import DataSource
+    from pipeline.runs.slam import vocabulary_for
+
+    keys = []
+    monkeypatch.setattr(V, "default_vocabulary", lambda cache_dir, images, key, **kw: keys.append(key) or key)
+    monkeypatch.delenv("PYORBSLAM3_VOCAB", raising=False)
+    rng = np.random.default_rng(0)
+    for s in ("00", "01"):
+        (tmp_path / "sequences" / s / "image_2").mkdir(parents=True)
+        for i in range(3):
+            cv2.imwrite(str(tmp_path / "sequences" / s / "image_2" / f"{i:06d}.png"),
+                        rng.integers(0, 255, (8, 8, 3), dtype=np.uint8))
+    src = DataSource(tmp_path, f"synthetic world at {tmp_path}")
+    cfg = SlamConfig()
+    vocabulary_for(cfg, src, tmp_path, "00", tmp_path / "cache")
+    vocabulary_for(cfg, src, tmp_path, "00", tmp_path / "cache")
+    cv2.imwrite(str(tmp_path / "sequences" / "01" / "image_2" / "000001.png"), np.zeros((8, 8, 3), np.uint8))
+    vocabulary_for(cfg, src, tmp_path, "00", tmp_path / "cache")
+    assert keys[0] == keys[1] != keys[2]
+    assert "sequences=01" in keys[0]  # built from the other sequences than the one tracked

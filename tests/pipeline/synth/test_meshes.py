@@ -49,3 +49,21 @@ def test_concat_offsets_triangles():
     assert len(c) == 20 and c.triangles.max() == 15
     np.testing.assert_array_equal(c.vertices[c.triangles[10:]], b.vertices[b.triangles])
     assert list(np.unique(c.instance)) == [-1, 7]
+
+
+def test_triangle_table_equals_the_concatenation_as_the_tail_changes():
+    head = M.concat([M.part(*M.box(0, 0, 0, 1, 1, 1), M.Material.ROOF),
+                     M.part(*M.box(5, 0, 0, 6, 1, 1), M.Material.KERB, instance=7, color=(0.2, 0.4, 0.6))])
+    rng = np.random.default_rng(0)
+    table = M.TriangleTable(head, rng.random((len(head), 3), dtype=np.float32), capacity=8)
+    assert len(table.attributes.material) == len(head)
+    for n_boxes in (1, 3, 1, 0):  # the second outgrows the buffers (10 rows > capacity 8), the last empties
+        parts = [M.part(*M.box(i, 2, 0, i + 0.5, 3, 2), M.Material.CAR_PAINT, instance=100 + i) for i in range(n_boxes)]
+        tail = M.concat(parts) if parts else M.Mesh.empty()
+        normals = rng.random((len(tail), 3), dtype=np.float32)
+        table.set_tail(tail, normals)
+        whole = M.concat([head, tail])
+        a = table.attributes
+        for name in ("material", "instance", "color", "param", "tex_affine"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(whole, name), err_msg=name)
+        np.testing.assert_array_equal(table.normals[len(head):], normals)

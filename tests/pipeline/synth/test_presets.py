@@ -34,7 +34,8 @@ def test_hdl64_beam_pattern():
 def test_presets():
     d = get_preset("default")
     assert (d.train_drives * d.frames_per_drive, d.val_drives * d.frames_per_drive) == (300, 100)
-    assert (d.odometry_sequences, d.odometry_frames) == (2, 500)
+    assert (d.odometry_sequences, d.sequence_frames(0), d.sequence_frames(1)) == (2, 500, 250)
+    assert get_preset("large").sequence_frames(1) == get_preset("large").odometry_frames  # 0: as many as 00
     t = get_preset("tiny")
     assert (t.train_drives * t.frames_per_drive, t.val_drives * t.frames_per_drive) == (8, 4)
     assert get_preset("large").object_frames > d.object_frames

@@ -205,6 +205,25 @@ def test_same_seed_same_bytes_across_threads_and_chunks(tiny_root, tiny_seed, tm
     assert not diff, diff
 
 
+@pytest.mark.parametrize("name", ["tiny", "default", "large"])
+def test_work_units_cover_every_frame_once_and_end_short(name):
+    preset = get_preset(name)
+    jobs = writers.plan_jobs(preset)
+    assert len({j.name for j in jobs}) == len(jobs)
+    for q in range(preset.odometry_sequences):
+        frames = sorted(f for j in jobs if j.kind == "sequence" and j.index == q for f in range(j.start, j.stop))
+        assert frames == list(range(preset.sequence_frames(q)))
+    drives = sorted(j.index for j in jobs if j.kind == "drive")
+    assert drives == list(range(preset.train_drives + preset.val_drives))
+    assert all(j.frames == preset.frames_per_drive for j in jobs if j.kind == "drive")
+    # handed out longest first; the last units are the sequences' short tail pieces
+    last = jobs[-2 * writers.TAIL_PIECES:]
+    assert all(j.kind == "sequence" and j.frames <= -(-preset.chunk_frames // writers.TAIL_PIECES) for j in last)
+    assert all(j.frames == preset.chunk_frames for j in jobs if j.kind == "sequence" and j not in last)
+    assert all(j.block == (preset.sequence_frames(j.index) - preset.chunk_frames, preset.sequence_frames(j.index))
+               for j in last)  # culled as one block: the cut does not change a pixel
+
+
 def test_finished_tree_is_reused_and_other_content_refused(tiny_root, tiny_seed, tmp_path):
     res = render_world(tiny_root, preset="tiny", seed=tiny_seed, progress=False)
     assert res.reused and res.seconds < 5
