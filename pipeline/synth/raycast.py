@@ -26,6 +26,19 @@ def _scene(mesh: Mesh, nthreads: int) -> o3d.t.geometry.RaycastingScene:
     return scene
 
 
+def _pack(origins: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+    """(N, 6) float32 rays (origin, direction) from origins (3,) or (N, 3) and directions (N, 3)."""
+    rays = np.empty((dirs.shape[0], 6), np.float32)
+    rays[:, :3] = origins
+    rays[:, 3:] = dirs
+    return rays
+
+
+def _tensor(rays: np.ndarray) -> o3d.core.Tensor:
+    """The (N, 6) float32 rays as an open3d tensor sharing their memory."""
+    return o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays, dtype=np.float32))
+
+
 @dataclass(frozen=True)
 class Hits:
     """Nearest hits of N rays: distance ``t`` (N,) float32 in units of the ray direction's length (inf: none)
@@ -75,13 +88,6 @@ class Caster:
         self._table.set_tail(dynamic, face_normals(dynamic))
         self.mesh, self.normals = self._table.attributes, self._table.normals
 
-    @staticmethod
-    def _rays(origins: np.ndarray, dirs: np.ndarray) -> np.ndarray:
-        rays = np.empty((dirs.shape[0], 6), np.float32)
-        rays[:, :3] = origins
-        rays[:, 3:] = dirs
-        return rays
-
     def cast(self, origins: np.ndarray, dirs: np.ndarray, t_max: float = np.inf,
              dynamic_rays: Optional[np.ndarray] = None) -> Hits:
         """Nearest hits of rays ``origins`` (3,) or (N, 3) + t * ``dirs`` (N, 3) with t <= ``t_max``.
@@ -89,7 +95,7 @@ class Caster:
         ``dynamic_rays`` (indices) limits the cast against the dynamic mesh to those rays (the caller knows
         the others cannot reach an agent); None casts all.
         """
-        return self.cast_rays(self._rays(origins, dirs), t_max, dynamic_rays)
+        return self.cast_rays(_pack(origins, dirs), t_max, dynamic_rays)
 
     def cast_rays(self, rays: np.ndarray, t_max: float = np.inf, dynamic_rays: Optional[np.ndarray] = None) -> Hits:
         """:meth:`cast` for rays already packed as (N, 6) float32 rows (origin, direction), C-contiguous (read in
@@ -98,14 +104,14 @@ class Caster:
         t = np.full(N, np.inf, np.float32)
         tri = np.full(N, -1, np.int64)
         if self._static_scene is not None:
-            r = self._static_scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.nthreads)
+            r = self._static_scene.cast_rays(_tensor(rays), nthreads=self.nthreads)
             t = r["t_hit"].numpy().copy()
             tri = r["primitive_ids"].numpy().astype(np.int64)
             tri[~np.isfinite(t)] = -1
         if self._dyn_scene is not None:
             sub = np.arange(N) if dynamic_rays is None else np.asarray(dynamic_rays)
             if len(sub):
-                r = self._dyn_scene.cast_rays(o3d.core.Tensor.from_numpy(rays[sub]), nthreads=self.nthreads)
+                r = self._dyn_scene.cast_rays(_tensor(rays[sub]), nthreads=self.nthreads)
                 t1 = r["t_hit"].numpy().copy()
                 better = np.flatnonzero(t1 < t[sub])
                 t[sub[better]] = t1[better]
@@ -131,13 +137,13 @@ class Caster:
         if N == 0:
             return out
         if self._static_scene is not None:
-            out |= self._static_scene.test_occlusions(o3d.core.Tensor.from_numpy(self._rays(origins, dirs)), tnear=t_near, tfar=t_far,
+            out |= self._static_scene.test_occlusions(_tensor(_pack(origins, dirs)), tnear=t_near, tfar=t_far,
                                                       nthreads=self.nthreads).numpy().astype(bool)
         if self._dyn_scene is not None:
             sub = np.arange(N) if dynamic_rays is None else np.asarray(dynamic_rays, dtype=np.int64)
             if len(sub):
                 o = origins if np.ndim(origins) == 1 else origins[sub]
-                dyn = self._dyn_scene.test_occlusions(o3d.core.Tensor.from_numpy(self._rays(o, dirs[sub])), tnear=t_near, tfar=t_far,
+                dyn = self._dyn_scene.test_occlusions(_tensor(_pack(o, dirs[sub])), tnear=t_near, tfar=t_far,
                                                       nthreads=self.nthreads).numpy().astype(bool)
                 out[sub] |= dyn
         return out
@@ -147,7 +153,7 @@ def cast_mesh_alone(mesh: Mesh, origins: np.ndarray, dirs: np.ndarray, nthreads:
     """(N,) bool: which rays hit ``mesh`` when nothing else is in the world (for occlusion levels)."""
     if len(mesh) == 0 or dirs.shape[0] == 0:
         return np.zeros(dirs.shape[0], bool)
-    r = _scene(mesh, nthreads).cast_rays(o3d.core.Tensor.from_numpy(Caster._rays(origins, dirs)), nthreads=nthreads)
+    r = _scene(mesh, nthreads).cast_rays(_tensor(_pack(origins, dirs)), nthreads=nthreads)
     return np.isfinite(r["t_hit"].numpy())
 
 
