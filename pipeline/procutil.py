@@ -44,10 +44,14 @@ def avoid_transparent_hugepages() -> bool:
 @contextmanager
 def worker_pool(processes: int) -> Iterator[mp.pool.Pool]:
     """A ``spawn`` pool of ``processes`` workers whose BLAS / OpenMP pools have one thread (the parallelism is
-    the processes); the parent's environment is restored when the pool has started."""
+    the processes) and whose NumPy asks for no huge pages (see :func:`avoid_transparent_hugepages`; an explicit
+    ``NUMPY_MADVISE_HUGEPAGE`` is passed on as it is); the parent's environment is restored when the pool has
+    started."""
     ctx = mp.get_context("spawn")
-    saved = {k: os.environ.get(k) for k in THREAD_VARS}
-    os.environ.update({k: "1" for k in THREAD_VARS})
+    child = {k: "1" for k in THREAD_VARS}
+    child.setdefault(HUGEPAGE_VAR, os.environ.get(HUGEPAGE_VAR, "0"))
+    saved = {k: os.environ.get(k) for k in child}
+    os.environ.update(child)
     try:
         pool = ctx.Pool(processes)
     finally:

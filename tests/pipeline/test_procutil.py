@@ -34,6 +34,16 @@ def test_transparent_hugepage_advice_is_off_for_us_and_our_children(monkeypatch)
         np._core.multiarray._set_madvise_hugepage(before)
 
 
+def test_a_library_caller_s_pool_children_get_no_hugepage_advice_either(monkeypatch):
+    monkeypatch.delenv(HUGEPAGE_VAR, raising=False)  # the CLI not involved: worker_pool alone
+    with worker_pool(1) as pool:
+        assert pool.apply(_child_hugepage_advice) == ("0", False)
+    assert HUGEPAGE_VAR not in os.environ  # the parent's environment as it was
+    monkeypatch.setenv(HUGEPAGE_VAR, "1")
+    with worker_pool(1) as pool:
+        assert pool.apply(_child_hugepage_advice)[0] == "1"
+
+
 def test_an_explicit_hugepage_choice_is_kept(monkeypatch):
     import numpy as np
 
