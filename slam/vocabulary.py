@@ -56,6 +56,9 @@ _POPCOUNT = np.array([bin(i).count("1") for i in range(256)], dtype=np.uint8)
 ORBSLAM_LEVELS_UP = 4
 """ORB-SLAM's ``Frame::ComputeBoW`` / ``KeyFrame::ComputeBoW`` build the feature vector 4 levels above the words."""
 
+DEFAULT_K, DEFAULT_LEVELS = 10, ORBSLAM_LEVELS_UP + 2
+"""Branching factor and depth of the vocabularies built here: ORBvoc.txt's (k 10, L 6: 100 BoW groups)."""
+
 
 # ----------------------------------------------------------------------------------------- data type
 @dataclass(frozen=True)
@@ -263,7 +266,7 @@ def kmedians(descriptors: np.ndarray, k: int, rng: np.random.Generator,
 
 
 # ----------------------------------------------------------------------------------------- building
-def build_vocabulary(descriptors_per_image: Sequence[np.ndarray], k: int = 10, levels: int = 6,
+def build_vocabulary(descriptors_per_image: Sequence[np.ndarray], k: int = DEFAULT_K, levels: int = DEFAULT_LEVELS,
                      seed: int = 0, progress: Optional[Callable[[int], None]] = None) -> Vocabulary:
     """Build a DBoW2 vocabulary from the ORB descriptors of a set of training images.
 
@@ -374,7 +377,7 @@ def orb_descriptors(image: np.ndarray, n_features: int = 2000) -> np.ndarray:
     return np.ascontiguousarray(desc, dtype=np.uint8)
 
 
-def build_vocabulary_from_images(images: Iterable[np.ndarray | PathLike], k: int = 10, levels: int = 6,
+def build_vocabulary_from_images(images: Iterable[np.ndarray | PathLike], k: int = DEFAULT_K, levels: int = DEFAULT_LEVELS,
                                  n_features: int = 2000, seed: int = 0,
                                  progress: bool = False) -> Vocabulary:
     """Extract ORB descriptors from images (arrays or image files) and build a vocabulary from them."""
@@ -508,7 +511,7 @@ def resolve_vocabulary(configured: Optional[PathLike] = None) -> Optional[Path]:
 
 
 def default_vocabulary(cache_dir: PathLike, images: Callable[[], Iterable[np.ndarray | PathLike]],
-                       key: str = "default", k: int = 10, levels: int = 6, n_features: int = 2000, seed: int = 0,
+                       key: str = "default", k: int = DEFAULT_K, levels: int = DEFAULT_LEVELS, n_features: int = 2000, seed: int = 0,
                        progress: bool = False) -> Path:
     """The project's own vocabulary, built once from ``images()`` and cached in ``cache_dir``.
 

@@ -72,9 +72,10 @@ def measure() -> dict[str, float | None]:
     from slam.planar import ideal_kitti_calib, lateral_trajectory, street_scene, write_planar_sequence
     from slam.sequence import export_rgbd_sequence
     from slam.settings import settings_from_calib, write_settings
-    from slam.vocabulary import default_vocabulary
+    from slam.vocabulary import DEFAULT_K, DEFAULT_LEVELS, default_vocabulary
 
-    voc = default_vocabulary(CACHE, _vocabulary_images, key="procedural-textures-v2", k=10, levels=6)
+    voc = default_vocabulary(CACHE, _vocabulary_images, key="procedural-textures-v2", k=DEFAULT_K,
+                             levels=DEFAULT_LEVELS)
     figures: dict[str, float | None] = {}
     synth = synth_sequence()
     with tempfile.TemporaryDirectory(prefix="bench_slam_") as tmp:

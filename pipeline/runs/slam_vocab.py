@@ -9,6 +9,8 @@ from pathlib import Path
 
 
 def register(groups) -> None:
+    from slam.vocabulary import DEFAULT_K, DEFAULT_LEVELS, ORBSLAM_LEVELS_UP
+
     p = groups["slam"].add_parser(
         "vocab", help="build a DBoW2 ORB vocabulary (ORBvoc.txt format) from images",
         description="Extract ORB descriptors from the images matching GLOB and cluster them by hierarchical "
@@ -16,10 +18,11 @@ def register(groups) -> None:
     p.add_argument("--images", required=True, metavar="GLOB",
                    help="image files (quote the pattern; ** matches folders recursively)")
     p.add_argument("--out", required=True, type=Path, metavar="FILE", help="vocabulary file to write")
-    p.add_argument("--k", type=int, default=10, help="branching factor, 2..20 (default: %(default)s)")
-    p.add_argument("--levels", type=int, default=6,
-                   help="tree depth L, 1..10 (default: %(default)s, as ORBvoc.txt; ORB-SLAM matches features under "
-                        "the nodes 4 levels above the words, so L <= 4 leaves one node and monocular tracking fails)")
+    p.add_argument("--k", type=int, default=DEFAULT_K, help="branching factor, 2..20 (default: %(default)s)")
+    p.add_argument("--levels", type=int, default=DEFAULT_LEVELS,
+                   help=f"tree depth L, 1..10 (default: %(default)s, as ORBvoc.txt; ORB-SLAM matches features under "
+                        f"the nodes {ORBSLAM_LEVELS_UP} levels above the words, so L <= {ORBSLAM_LEVELS_UP} leaves one "
+                        "node and monocular tracking fails)")
     p.add_argument("--features", type=int, default=2000, help="ORB features per image (default: %(default)s)")
     p.add_argument("--seed", type=int, default=0, help="seed of the k-means++ seeding (default: %(default)s)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

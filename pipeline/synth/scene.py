@@ -416,16 +416,15 @@ class World:
             s = self.agent_s(a, t)
             if s < 0 or s > self.path.length:
                 continue
-            still = a.speed == 0 and a.follow is None
-            pose = self._still.get(a.index) if still else None
+            pose = self._still.get(a.index)  # only agents that never move are kept
             if pose is None:
                 p, h = self.path.offset(np.array([s]), np.array([a.lateral]))
-                if not still and np.linalg.norm(p[0] - c) > radius:
+                if np.linalg.norm(p[0] - c) > radius:
                     continue
                 pose = self._pose(a, s, p, h)
-                if still:
+                if a.speed == 0 and a.follow is None:
                     self._still[a.index] = pose
-            if np.linalg.norm(pose.t[:2] - c) > radius:
+            elif np.linalg.norm(pose.t[:2] - c) > radius:
                 continue
             out.append(pose)
         return out

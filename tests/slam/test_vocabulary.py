@@ -193,3 +193,14 @@ def test_vocabulary_loads_and_tracks_in_orbslam(tmp_path, small_vocab, planar_se
     bad = run_orbslam("rgbd", frames, settings, empty, tmp_path / "bad", 1242, 375, timeout_s=120)
     assert bad.initialised and not bad.ok.all()
     assert bad.failed and "lost" in bad.reason
+
+
+def test_every_default_builds_a_tree_orbslam_can_match_in():
+    """The config's defaults are the builder's (the config floor cannot import slam/), and deep enough for
+    ORB-SLAM's BoW groups (L 4, the old default, left the root alone and lost monocular maps)."""
+    from pipeline.config.slam import SlamConfig
+    from slam.vocabulary import DEFAULT_K, DEFAULT_LEVELS, ORBSLAM_LEVELS_UP
+
+    cfg = SlamConfig()
+    assert (cfg.vocab_k, cfg.vocab_levels) == (DEFAULT_K, DEFAULT_LEVELS) == (10, 6)
+    assert DEFAULT_LEVELS > ORBSLAM_LEVELS_UP
