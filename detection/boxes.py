@@ -100,7 +100,7 @@ def size_to_class(types: Sequence[str], size_lwh: np.ndarray) -> tuple[np.ndarra
     size = np.asarray(size_lwh, dtype=np.float64).reshape(-1, 3)
     cls = size_class_index(types)
     if cls.shape[0] != size.shape[0]:
-        raise DataError(f"{cls.shape[0]} types but {size.shape[0]} sizes")
+        raise ValueError(f"{cls.shape[0]} types but {size.shape[0]} sizes")
     return cls, size - MEAN_SIZE_LWH[cls]
 
 
@@ -140,8 +140,8 @@ def _rotate_y(pts: np.ndarray, angle: np.ndarray) -> np.ndarray:
         return pts[:, :3].astype(np.float64) @ R[0].T
     if pts.ndim == 3 and pts.shape[2] >= 3 and a.shape[0] == pts.shape[0]:
         return np.einsum("fij,fnj->fni", R, pts[..., :3].astype(np.float64))
-    raise DataError(f"points must be (N, >=3) with one angle or (F, N, >=3) with (F,) angles; "
-                    f"got {pts.shape} and {a.shape}")
+    raise ValueError(f"points must be (N, >=3) with one angle or (F, N, >=3) with (F,) angles; "
+                     f"got {pts.shape} and {a.shape}")
 
 
 def rect_to_frustum(pts_rect: np.ndarray, rot_angle: np.ndarray) -> np.ndarray:
@@ -193,9 +193,9 @@ def encode_boxes(types: Sequence[str], dimensions_hwl: np.ndarray, location: np.
     ry = np.asarray(rot_y, dtype=np.float64).reshape(-1)
     n = d.shape[0]
     if not (len(types) == n == phi.shape[0] == ry.shape[0] == np.asarray(location).reshape(-1, 3).shape[0]):
-        raise DataError(f"box arrays disagree in length: types {len(types)}, dimensions {n}, "
-                        f"location {np.asarray(location).reshape(-1, 3).shape[0]}, rot_y {ry.shape[0]}, "
-                        f"rot_angle {phi.shape[0]}")
+        raise ValueError(f"box arrays disagree in length: types {len(types)}, dimensions {n}, "
+                         f"location {np.asarray(location).reshape(-1, 3).shape[0]}, rot_y {ry.shape[0]}, "
+                         f"rot_angle {phi.shape[0]}")
     centre = rect_to_frustum(box_center_rect(d, location)[:, None, :], phi)[:, 0, :] if n else np.zeros((0, 3))
     hcls, hres = angle_to_class(ry - phi)
     scls, sres = size_to_class(types, d[:, [2, 1, 0]])
@@ -220,8 +220,8 @@ def decode_boxes(center_frustum: np.ndarray, heading_frustum: np.ndarray, size_l
     phi = np.asarray(rot_angle, dtype=np.float64).reshape(-1)
     head = np.asarray(heading_frustum, dtype=np.float64).reshape(-1)
     if not (c.shape[0] == s.shape[0] == phi.shape[0] == head.shape[0]):
-        raise DataError(f"box arrays disagree in length: center {c.shape[0]}, heading {head.shape[0]}, "
-                        f"size {s.shape[0]}, rot_angle {phi.shape[0]}")
+        raise ValueError(f"box arrays disagree in length: center {c.shape[0]}, heading {head.shape[0]}, "
+                         f"size {s.shape[0]}, rot_angle {phi.shape[0]}")
     loc = frustum_to_rect(c[:, None, :], phi)[:, 0, :] if c.shape[0] else np.zeros((0, 3))
     loc[:, 1] += s[:, 2] / 2
     return s[:, [2, 1, 0]].copy(), loc, wrap_angle(head + phi)
@@ -240,8 +240,8 @@ def box_corners_torch(center: torch.Tensor, heading: torch.Tensor, size_lwh: tor
     bottom face, y = centre y + h/2), which stays the project's reference; this is its torch twin for losses.
     """
     if center.ndim != 2 or center.shape[1] != 3 or size_lwh.shape != center.shape or heading.shape != center.shape[:1]:
-        raise DataError(f"expected center (B, 3), heading (B,), size (B, 3); got {tuple(center.shape)}, "
-                        f"{tuple(heading.shape)}, {tuple(size_lwh.shape)}")
+        raise ValueError(f"expected center (B, 3), heading (B,), size (B, 3); got {tuple(center.shape)}, "
+                         f"{tuple(heading.shape)}, {tuple(size_lwh.shape)}")
     sx, sy, sz = (torch.tensor(v, dtype=center.dtype, device=center.device) / 2 for v in (_SX, _SY, _SZ))
     lx = size_lwh[:, 0:1] * sx  # (B, 8)
     ly = size_lwh[:, 2:3] * sy

@@ -26,6 +26,7 @@ from __future__ import annotations
 import io
 import os
 import pickle
+import zipfile
 from pathlib import Path
 from typing import Sequence
 
@@ -58,9 +59,21 @@ def write_shard(path: os.PathLike | str, frustums: FrustumSet) -> Path:
     arrays["source"] = np.array(frustums.source)
     arrays["policy"] = np.array(frustums.policy)
     arrays["n_points"] = np.array(frustums.n_points)
-    with atomic_path(path) as tmp, open(tmp, "wb") as f:
-        np.savez_compressed(f, **arrays)
+    with atomic_path(path) as tmp:
+        _write_npz(tmp, arrays)
     return Path(path)
+
+
+def _write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """A compressed ``.npz`` that ``np.load`` reads, with fixed entry times: the same arrays give the same bytes
+    (``np.savez_compressed`` stamps every entry with the time of writing)."""
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name in sorted(arrays):
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, np.asanyarray(arrays[name]), allow_pickle=False)
+            zf.writestr(info, buf.getvalue())
 
 
 def read_shard(path: os.PathLike | str) -> FrustumSet:

@@ -144,7 +144,7 @@ class FramePoints:
         if scan_velo is not None:
             scan = np.asarray(scan_velo)
             if scan.ndim != 2 or scan.shape[1] != 4:
-                raise DataError(f"a scan must be (N, 4), got {scan.shape}")
+                raise ValueError(f"a scan must be (N, 4), got {scan.shape}")
             vu, _, idx = project_velo(scan, calib, (H, W), cam, min_depth)
             pts = np.empty((idx.shape[0], 4), np.float32)
             pts[:, :3] = velo_to_rect(scan[idx], calib)
@@ -154,7 +154,7 @@ class FramePoints:
         if depth_m is not None:
             depth_m = np.asarray(depth_m, dtype=np.float32)
             if depth_m.shape != (H, W):
-                raise DataError(f"depth map must be {(H, W)} like the image, got {depth_m.shape}")
+                raise ValueError(f"depth map must be {(H, W)} like the image, got {depth_m.shape}")
         return FramePoints(pts, vu, depth_m, np.asarray(calib.P[cam], dtype=np.float64), (H, W), min_depth)
 
     def sparse_in_box(self, box2d: np.ndarray) -> np.ndarray:
@@ -166,7 +166,7 @@ class FramePoints:
     def dense_in_box(self, box2d: np.ndarray) -> np.ndarray:
         """Depth-map pixels in the box back-projected to rect, intensity ``DENSE_INTENSITY``: (K, 4) float32."""
         if self.depth_m is None:
-            raise DataError("this source needs a depth map, none was given")
+            raise ValueError("this source needs a depth map, none was given")
         H, W = self.image_shape
         x1, y1, x2, y2 = box2d
         u0, u1 = int(np.clip(np.ceil(x1), 0, W)), int(np.clip(np.ceil(x2), 0, W))
@@ -251,6 +251,7 @@ class FrustumSet:
     policy: str = "pure"
 
     def __post_init__(self) -> None:
+        # DataError, not ValueError: read_shard builds sets from a shard file's arrays and names the file
         f = self.frame_ids.shape[0]
         if self.points_rect.ndim != 3 or self.points_rect.shape[0] != f or self.points_rect.shape[2] != 4:
             raise DataError(f"points_rect must be ({f}, N, 4), got {self.points_rect.shape}")
@@ -340,9 +341,9 @@ class FrustumSet:
     def concat(sets: Sequence["FrustumSet"]) -> "FrustumSet":
         """One set from several with the same N, source, policy and labelling."""
         if not sets:
-            raise DataError("nothing to concatenate")
+            raise ValueError("nothing to concatenate")
         first = sets[0]
-        for s in sets[1:]:
+        for s in sets[1:]:  # sets come from shard files (read_shards): a mismatch is a DataError
             if (s.n_points, s.source, s.policy, s.has_labels) != (first.n_points, first.source, first.policy,
                                                                    first.has_labels):
                 raise DataError(f"cannot concatenate frustum sets of N/source/policy/labels "

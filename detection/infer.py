@@ -23,7 +23,6 @@ import torch
 from detection.boxes import DETECT_CLASSES, decode_boxes, one_hot
 from detection.frustum import FrustumSet
 from detection.model import FPointNetV1, decode_output
-from pipeline.errors import DataError
 from pipeline.kitti.files import Labels
 from pipeline.kitti.geometry import observation_angle
 
@@ -59,7 +58,7 @@ def predict(model: FPointNetV1, frustums: FrustumSet, batch_size: int = 32, devi
             classes: tuple[str, ...] = DETECT_CLASSES, seed: int = 0) -> Detections3D:
     """Run the model (eval mode) over every frustum; boxes back in rect. ``seed`` fixes the object-point draw."""
     if frustums.n_points != model.n_points:
-        raise DataError(f"frustums hold {frustums.n_points} points, the model was built for {model.n_points}")
+        raise ValueError(f"frustums hold {frustums.n_points} points, the model was built for {model.n_points}")
     model = model.to(device).eval()
     pts_all = frustums.points_frustum()
     oh_all = one_hot(list(frustums.types), classes)

@@ -27,7 +27,6 @@ import torch.nn.functional as F
 
 from detection.boxes import BoxTargets, box_corners_torch
 from detection.model import FPointNetOutput
-from pipeline.errors import DataError
 
 
 @dataclass(frozen=True)
@@ -63,7 +62,7 @@ class Targets:
     def from_numpy(seg_label: np.ndarray, boxes: BoxTargets, device: torch.device | str = "cpu") -> "Targets":
         """Targets from seg labels (B, N) and :class:`BoxTargets` of B boxes."""
         if seg_label.shape[0] != len(boxes):
-            raise DataError(f"{seg_label.shape[0]} label rows for {len(boxes)} boxes")
+            raise ValueError(f"{seg_label.shape[0]} label rows for {len(boxes)} boxes")
 
         def t(a, dtype):
             return torch.as_tensor(np.asarray(a), dtype=dtype, device=device)
@@ -112,8 +111,8 @@ def fpointnet_loss(out: FPointNetOutput, tg: Targets, mean_sizes_lwh: torch.Tens
     """The F-PointNet v1 loss of a forward pass against targets; ``mean_sizes_lwh`` (NS, 3) = the model's buffer."""
     b, nh = out.heading_scores.shape
     if tg.mask_label.shape != out.mask_logits.shape[:2] or tg.center.shape != (b, 3):
-        raise DataError(f"targets (mask {tuple(tg.mask_label.shape)}, center {tuple(tg.center.shape)}) do not fit "
-                        f"the output (mask {tuple(out.mask_logits.shape[:2])}, batch {b})")
+        raise ValueError(f"targets (mask {tuple(tg.mask_label.shape)}, center {tuple(tg.center.shape)}) do not fit "
+                         f"the output (mask {tuple(out.mask_logits.shape[:2])}, batch {b})")
     ar = torch.arange(b, device=out.center.device)
     mask = F.cross_entropy(out.mask_logits.reshape(-1, 2), tg.mask_label.reshape(-1))
     center = huber(torch.linalg.vector_norm(tg.center - out.center, dim=1), weights.center_delta)

@@ -113,6 +113,7 @@ class FPointNetV1(nn.Module):
                  n_classes: int = 3, num_heading_bins: int = NUM_HEADING_BIN,
                  mean_sizes_lwh: np.ndarray = MEAN_SIZE_LWH, dropout: float = 0.5):
         super().__init__()
+        # DataError, not ValueError: a checkpoint's model_config reaches here unchecked (detection.train.load_model)
         if width <= 0 or n_points < 1 or n_object_points < 1:
             raise DataError(f"bad F-PointNet size: width {width}, n_points {n_points}, "
                             f"n_object_points {n_object_points}")
@@ -152,9 +153,9 @@ class FPointNetV1(nn.Module):
                 generator: Optional[torch.Generator] = None) -> FPointNetOutput:
         """points (B, N, C) frustum frame, one_hot (B, K) -> :class:`FPointNetOutput`."""
         if points.ndim != 3 or points.shape[2] != self.in_channels:
-            raise DataError(f"points must be (B, N, {self.in_channels}), got {tuple(points.shape)}")
+            raise ValueError(f"points must be (B, N, {self.in_channels}), got {tuple(points.shape)}")
         if one_hot.shape != (points.shape[0], self.n_classes):
-            raise DataError(f"one_hot must be ({points.shape[0]}, {self.n_classes}), got {tuple(one_hot.shape)}")
+            raise ValueError(f"one_hot must be ({points.shape[0]}, {self.n_classes}), got {tuple(one_hot.shape)}")
         b, n, _ = points.shape
         x = points.transpose(1, 2)  # (B, C, N)
         point_feat = self.seg_point(x)
@@ -222,7 +223,7 @@ def decode_output(out: FPointNetOutput, mean_sizes_lwh: np.ndarray = MEAN_SIZE_L
     heading = hcls.to(out.center.dtype) * (2 * np.pi / nh) + out.heading_residuals[ar, hcls]
     ms = np.asarray(mean_sizes_lwh, dtype=np.float64).reshape(-1, 3)
     if ms.shape[0] != out.size_scores.shape[1]:
-        raise DataError(f"{ms.shape[0]} mean sizes for {out.size_scores.shape[1]} size clusters")
+        raise ValueError(f"{ms.shape[0]} mean sizes for {out.size_scores.shape[1]} size clusters")
     size = ms[scls.cpu().numpy()] + out.size_residuals[ar, scls].cpu().numpy().astype(np.float64)
     seg_p = torch.softmax(out.mask_logits, dim=2)[..., 1]
     mf = out.mask.to(seg_p.dtype)

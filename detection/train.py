@@ -8,19 +8,25 @@ zero-mean version.)
 
 Optimiser: Adam, learning rate ``lr`` halved (``lr_decay``) every ``decay_every`` epochs, floored at ``min_lr``.
 Checkpoints (``last.pt``, atomically, every epoch; :mod:`pipeline.torchutil`'s format with this module's ``meta``)
-hold plain tensors and numbers, so they load with ``torch.load(..., weights_only=True)``; training resumes from
-``last.pt`` when it exists. Under ``torchrun`` (``WORLD_SIZE`` > 1) the model is wrapped in
-DistributedDataParallel (nccl on CUDA, gloo otherwise, via :func:`pipeline.torchutil.init_distributed`), each
-rank sees its shard of every epoch, epoch losses are averaged over ranks, and rank 0 writes the checkpoints.
+hold plain tensors and numbers, so they load with ``torch.load(..., weights_only=True)``. They record
+``train_settings`` (the :data:`TRAIN_KEYS` of the config, plus a digest of the training frustums when known) and
+their ``train_hash``; training resumes from ``last.pt`` only when its hash equals this run's and it has not
+trained past ``epochs`` (:func:`pipeline.torchutil.resume_state`), otherwise it starts over. Under ``torchrun``
+(``WORLD_SIZE`` > 1) the model is wrapped in DistributedDataParallel (nccl on CUDA, gloo otherwise, via
+:func:`pipeline.torchutil.init_distributed`), each rank sees its shard of every epoch and loads
+``batch_size // world_size`` frustums per step (``batch_size`` is the global batch), epoch losses are averaged
+over ranks, and rank 0 writes the checkpoints.
 """
 
 from __future__ import annotations
 
+import hashlib
+import logging
 import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable, Optional
+from typing import Any, Callable, Optional
 
 import numpy as np
 import torch
@@ -35,6 +41,7 @@ from pipeline import torchutil
 from pipeline.errors import DataError
 
 CHECKPOINT_VERSION = 1
+_log = logging.getLogger("pipeline")
 
 
 @dataclass(frozen=True)
@@ -64,6 +71,35 @@ class TrainConfig:
     def lr_at(self, epoch: int) -> float:
         """Learning rate of (0-based) ``epoch``."""
         return max(self.min_lr, self.lr * self.lr_decay ** (epoch // max(1, self.decay_every)))
+
+
+# The TrainConfig fields that shape the trained weights; last.pt is resumed only when they (and the frustums)
+# match. Left out on purpose: ``epochs`` (more epochs on the same settings continue the run; the lr schedule does
+# not depend on the total), ``device`` (where the same arithmetic runs) and ``num_workers`` (loader processes;
+# augmentation is seeded per (seed, epoch, sample)).
+TRAIN_KEYS = ("width", "n_points", "n_object_points", "batch_size", "lr", "lr_decay", "decay_every", "min_lr",
+              "weight_decay", "flip", "shift", "shift_sigma", "shift_max", "dropout", "seed", "classes")
+
+
+def frustum_digest(frustums: FrustumSet) -> str:
+    """sha256 (16 hex digits) of the training arrays of a frustum set: points, types, boxes, labels, angles."""
+    h = hashlib.sha256()
+    for a in (frustums.points_rect, frustums.types, frustums.box2d, frustums.rot_angle, frustums.seg_label,
+              frustums.box3d):
+        if a is not None:
+            a = np.ascontiguousarray(a)
+            h.update(f"{a.dtype.str}{a.shape}".encode())
+            h.update(a.tobytes())
+    return h.hexdigest()[:16]
+
+
+def training_settings(cfg: TrainConfig, data: Optional[str] = None) -> dict[str, Any]:
+    """The values that shape the weights: :data:`TRAIN_KEYS` of ``cfg`` and, when given, the frustum digest."""
+    values: dict[str, Any] = {k: (list(v) if isinstance(v, tuple) else v)
+                              for k, v in ((k, getattr(cfg, k)) for k in TRAIN_KEYS)}
+    if data is not None:
+        values["frustums_sha256"] = data
+    return values
 
 
 class FrustumDataset(Dataset):
@@ -124,13 +160,20 @@ def batch_targets(batch: dict[str, torch.Tensor], device: torch.device) -> Targe
 
 # ----------------------------------------------------------------------------------------- checkpoints
 def save_checkpoint(path: os.PathLike | str, model: torch.nn.Module, optimizer: Optional[torch.optim.Optimizer],
-                    epoch: int, cfg: TrainConfig, history: list[dict], extra: Optional[dict] = None) -> Path:
-    """Write a checkpoint atomically with :func:`pipeline.torchutil.save_checkpoint` (plain values in ``meta``)."""
+                    epoch: int, cfg: TrainConfig, history: list[dict], extra: Optional[dict] = None, *,
+                    data: Optional[str] = None) -> Path:
+    """Write a checkpoint atomically with :func:`pipeline.torchutil.save_checkpoint` (plain values in ``meta``).
+
+    ``meta`` holds ``train_settings`` (:func:`training_settings` of ``cfg`` and ``data``, the frustum digest)
+    and their ``train_hash``.
+    """
     net = torchutil.unwrap(model)
+    settings = training_settings(cfg, data)
     meta = {
         "kind": "fpointnet_v1", "version": CHECKPOINT_VERSION, "model_config": net.config(),
         "classes": list(cfg.classes),
         "train_config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()},
+        "train_settings": settings, "train_hash": torchutil.training_hash(settings),
         "epoch": int(epoch), "history": history, "extra": dict(extra or {}),
     }
     return torchutil.save_checkpoint(Path(path), net, meta, optimizer)
@@ -171,12 +214,33 @@ def load_model(path: os.PathLike | str, classes: tuple[str, ...] = DETECT_CLASSE
 # ----------------------------------------------------------------------------------------- loop
 @dataclass
 class TrainResult:
-    """What a training run did: epochs trained in this call, per-epoch mean losses, the last checkpoint."""
+    """What a training run did: epochs trained in this call, per-epoch mean losses, the last checkpoint.
+
+    ``data`` is the digest of the training frustums (:func:`frustum_digest`): pass it as ``data=`` to
+    :func:`save_checkpoint` so that exported weights carry the same ``train_hash`` as ``last.pt``.
+    """
 
     model: FPointNetV1
     epochs_run: int
     history: list[dict] = field(default_factory=list)
     checkpoint: Optional[Path] = None
+    data: Optional[str] = None
+
+
+def make_loader(ds: Dataset, cfg: TrainConfig, env: torchutil.DistEnv) -> tuple[DataLoader, Optional[DistributedSampler]]:
+    """The training loader of this rank: ``cfg.batch_size`` is the global batch, split over ``env.world_size``.
+
+    Each rank loads :func:`pipeline.torchutil.per_rank_batch` frustums per step (at least 2: BatchNorm); the last
+    partial batch is dropped when the rank has more samples than one batch.
+    """
+    batch = torchutil.per_rank_batch(cfg.batch_size, env.world_size, min_per_rank=2)
+    sampler = DistributedSampler(ds, env.world_size, env.rank, shuffle=True, seed=cfg.seed, drop_last=False) \
+        if env.distributed else None
+    per_rank = len(sampler) if sampler is not None else len(ds)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    loader = DataLoader(ds, batch_size=batch, shuffle=sampler is None, sampler=sampler, drop_last=per_rank > batch,
+                        num_workers=cfg.num_workers, generator=gen)
+    return loader, sampler
 
 
 def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike | str] = None, *,
@@ -184,8 +248,10 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
           log: Optional[Callable[[str], None]] = None, loss_weights: LossWeights = LossWeights()) -> TrainResult:
     """Train F-PointNet v1 on ``train_set`` (labelled frustums) for ``cfg.epochs`` epochs.
 
-    With ``out_dir``, writes ``out_dir/last.pt`` after each epoch and resumes from it when ``resume``. With
+    With ``out_dir``, writes ``out_dir/last.pt`` after each epoch and, when ``resume``, resumes from it if it was
+    made with the same settings and frustums (module docstring; otherwise it starts over and logs why). With
     ``val_set`` (labelled), each epoch's history also holds the mean validation loss (eval mode, no augmentation).
+    ``cfg.batch_size`` is the global batch over all ranks.
     """
     if train_set.n_points != cfg.n_points:
         raise DataError(f"training frustums hold {train_set.n_points} points, the model is set for {cfg.n_points}: "
@@ -198,19 +264,21 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
     torch.manual_seed(cfg.seed + rank)
     try:
         ds = FrustumDataset(train_set, cfg.classes, augment=True, cfg=cfg)
-        sampler = DistributedSampler(ds, world, rank, shuffle=True, seed=cfg.seed, drop_last=False) if world > 1 \
-            else None
-        gen = torch.Generator().manual_seed(cfg.seed)
-        loader = DataLoader(ds, batch_size=cfg.batch_size, shuffle=sampler is None, sampler=sampler,
-                            drop_last=len(ds) > cfg.batch_size, num_workers=cfg.num_workers, generator=gen)
+        loader, sampler = make_loader(ds, cfg, env)
+        data = frustum_digest(train_set)
+        settings = training_settings(cfg, data)
         model = FPointNetV1(cfg.width, cfg.n_points, cfg.n_object_points, n_classes=len(cfg.classes),
                             mean_sizes_lwh=MEAN_SIZE_LWH, dropout=cfg.dropout).to(device)
         opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         history: list[dict] = []
         start = 0
         ckpt = Path(out_dir) / "last.pt" if out_dir is not None else None
-        if ckpt is not None and resume and ckpt.is_file():
-            state = read_checkpoint(ckpt, device)
+        state = None
+        if ckpt is not None and resume:
+            state = torchutil.resume_state(ckpt, torchutil.training_hash(settings), device,
+                                           _log.info if rank == 0 else None, values=settings, epochs=cfg.epochs,
+                                           loader=read_checkpoint)
+        if state is not None:
             torchutil.load_state_strict(model, state, ckpt)
             if "optimizer" in state:
                 opt.load_state_dict(state["optimizer"])
@@ -248,11 +316,11 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
             history.append(rec)
             if rank == 0:
                 if ckpt is not None:
-                    save_checkpoint(ckpt, model, opt, epoch, cfg, history)
+                    save_checkpoint(ckpt, model, opt, epoch, cfg, history, data=data)
                 if log:
                     log(f"epoch {epoch}: loss {rec.get('total', float('nan')):.4f} lr {rec['lr']:.2e} "
                         f"({rec['seconds']:.1f} s)")
-        return TrainResult(model.eval(), cfg.epochs - start, history, ckpt)
+        return TrainResult(model.eval(), cfg.epochs - start, history, ckpt, data)
     finally:
         if started_pg:
             torchutil.shutdown_distributed()

@@ -1,7 +1,8 @@
 """The ``pipeline`` command: argument parsing only; every command's work lives in ``pipeline.runs``.
 
 Bad input raises :class:`~pipeline.errors.DataError`; it is printed as one line ``error: <path>: <problem>``
-and the exit code is 2 (``--debug`` shows the traceback instead).
+and the exit code is 2 (``--debug`` shows the traceback instead). ``--debug`` is accepted anywhere on the line:
+``pipeline --debug run detection``, ``pipeline run --debug detection`` and ``pipeline run detection --debug``.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ GROUPS = {
     "bench": "measure speed figures into results/bench.json",
     "slam": "SLAM tools (vocabulary building)",
 }
+DEBUG_HELP = "show tracebacks instead of one-line errors"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -36,12 +38,11 @@ def build_parser() -> argparse.ArgumentParser:
         "given with --data PATH.",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
-    parser.add_argument("--debug", action="store_true", help="show tracebacks instead of one-line errors")
+    parser.add_argument("--debug", action="store_true", help=DEBUG_HELP)
     top = parser.add_subparsers(dest="group", metavar="GROUP")
     groups = {}
     for name, help_text in GROUPS.items():
         p = top.add_parser(name, help=help_text, description=help_text)
-        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
         groups[name] = p.add_subparsers(dest="command", metavar="COMMAND")
         p.set_defaults(_group_parser=p)
     import pipeline.runs as runs_pkg
@@ -51,7 +52,23 @@ def build_parser() -> argparse.ArgumentParser:
         register = getattr(module, "register", None)
         if register is not None:
             register(groups)
+    for sub in top.choices.values():
+        _accept_debug(sub)
     return parser
+
+
+def _accept_debug(parser: argparse.ArgumentParser) -> None:
+    """Let ``--debug`` follow a group or command too (``pipeline run detection --debug``), recursively.
+
+    The flag's default is SUPPRESS below the top level, so a sub-parser that was not given it leaves the top
+    level's value alone (argparse copies every attribute a sub-parser sets over its parent's).
+    """
+    if not any("--debug" in a.option_strings for a in parser._actions):
+        parser.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=DEBUG_HELP)
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                _accept_debug(child)
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

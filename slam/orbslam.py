@@ -85,14 +85,14 @@ class SlamFrames:
     def __post_init__(self) -> None:
         n = len(self.images)
         if self.times_s.shape != (n,):
-            raise DataError(f"{n} images but {self.times_s.shape[0]} timestamps")
+            raise ValueError(f"{n} images but {self.times_s.shape[0]} timestamps")
         if self.second is not None and len(self.second) != n:
-            raise DataError(f"{n} images but {len(self.second)} second-stream files")
+            raise ValueError(f"{n} images but {len(self.second)} second-stream files")
         if self.frame_ids.shape[0] == 0 and n:
             object.__setattr__(self, "frame_ids", np.arange(n, dtype=np.int64))
         if self.frame_ids.shape != (n,):
-            raise DataError(f"{n} images but {self.frame_ids.shape[0]} frame ids")
-        if n > 1 and not np.all(np.diff(self.times_s) > 0):
+            raise ValueError(f"{n} images but {self.frame_ids.shape[0]} frame ids")
+        if n > 1 and not np.all(np.diff(self.times_s) > 0):  # a user's times.txt: DataError
             raise DataError("timestamps must increase from frame to frame")
 
     def __len__(self) -> int:
@@ -132,7 +132,10 @@ def sequence_frames(seq_dir: PathLike, mode: Mode | str, depth_dir: Optional[Pat
     elif mode == Mode.RGBD:
         d = Path(depth_dir) if depth_dir is not None else seq_dir / "depth_2"
         second = tuple(d / f"{i:06d}.png" for i in ids)
-    return SlamFrames(times[ids], images, second, ids.astype(np.int64))
+    try:
+        return SlamFrames(times[ids], images, second, ids.astype(np.int64))
+    except DataError as e:
+        raise DataError(e.message, times_path) from None
 
 
 def check_frames(frames: SlamFrames, width: int, height: int) -> None:
@@ -167,7 +170,7 @@ def cam2_to_cam0(poses_cam2: np.ndarray, calib: Calib) -> np.ndarray:
     """
     p = np.asarray(poses_cam2, dtype=np.float64)
     if p.ndim != 3 or p.shape[1:] != (4, 4):
-        raise DataError(f"poses must be (N, 4, 4), got {p.shape}")
+        raise ValueError(f"poses must be (N, 4, 4), got {p.shape}")
     T = calib.T_cam_rect(2)
     return np.linalg.inv(T) @ p @ T
 
@@ -290,7 +293,7 @@ class SlamRun:
         if anchor is not None and poses.shape[0]:
             anchor = np.asarray(anchor, dtype=np.float64)
             if anchor.shape != (4, 4):
-                raise DataError(f"anchor must be (4, 4), got {anchor.shape}")
+                raise ValueError(f"anchor must be (4, 4), got {anchor.shape}")
             poses = anchor @ np.linalg.inv(poses[0]) @ poses
         return self.traj_frames.copy(), poses
 
@@ -382,14 +385,14 @@ def run_orbslam(mode: Mode | str, frames: SlamFrames, settings_path: PathLike, v
     """
     mode = Mode(mode)
     if not 0.0 <= max_lost_frac <= 1.0:
-        raise DataError(f"max_lost_frac must be in [0, 1], got {max_lost_frac}")
+        raise ValueError(f"max_lost_frac must be in [0, 1], got {max_lost_frac}")
     for p, what in ((settings_path, "ORB-SLAM settings"), (vocabulary_path, "vocabulary")):
         if not Path(p).is_file():
             raise DataError(f"{what} file not found", p)
     if len(frames) == 0:
         raise DataError("no frames to track")
     if (mode == Mode.MONOCULAR) != (frames.second is None):
-        raise DataError(f"mode {mode.value} needs {'no' if mode == Mode.MONOCULAR else 'a'} second stream")
+        raise ValueError(f"mode {mode.value} needs {'no' if mode == Mode.MONOCULAR else 'a'} second stream")
     check_frames(frames, width, height)
 
     run_dir = Path(run_dir)

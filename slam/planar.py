@@ -21,7 +21,6 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from pipeline.errors import DataError
 from pipeline.kitti.calib import Calib, write_odometry_calib
 from pipeline.kitti.files import write_depth_png, write_image, write_poses, write_times
 
@@ -55,7 +54,7 @@ def render_view(planes: Sequence[Plane], K: np.ndarray, T_world_cam: np.ndarray,
     K = np.asarray(K, dtype=np.float64)
     T = np.asarray(T_world_cam, dtype=np.float64)
     if K.shape != (3, 3) or T.shape != (4, 4):
-        raise DataError(f"render_view needs K (3, 3) and T_world_cam (4, 4), got {K.shape} and {T.shape}")
+        raise ValueError(f"render_view needs K (3, 3) and T_world_cam (4, 4), got {K.shape} and {T.shape}")
     u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
     rays_cam = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], axis=-1)
     rays_w = rays_cam @ T[:3, :3].T
@@ -148,7 +147,7 @@ def write_planar_sequence(root: PathLike, seq: str, planes: Sequence[Plane], cal
     """
     poses_cam0 = np.asarray(poses_cam0, dtype=np.float64)
     if poses_cam0.ndim != 3 or poses_cam0.shape[1:] != (4, 4):
-        raise DataError(f"poses_cam0 must be (N, 4, 4), got {poses_cam0.shape}")
+        raise ValueError(f"poses_cam0 must be (N, 4, 4), got {poses_cam0.shape}")
     seq_dir = Path(root) / "sequences" / seq
     write_odometry_calib(seq_dir / "calib.txt", calib)
     write_times(seq_dir / "times.txt", np.arange(poses_cam0.shape[0]) / fps)

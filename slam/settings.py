@@ -192,7 +192,7 @@ def format_settings(settings: OrbSlamSettings | dict[str, object]) -> str:
             text = (f"!!opencv-matrix\n  rows: {value.shape[0]}\n  cols: {value.shape[1]}\n  dt: f\n"
                     f"  data: [{data}]")
         else:
-            raise DataError(f"ORB-SLAM setting {key} has an unsupported value {value!r}")
+            raise TypeError(f"ORB-SLAM setting {key} has an unsupported value {value!r}")
         lines.append(f"{key}: {text}")
     return "\n".join(lines) + "\n"
 

@@ -87,14 +87,16 @@ class Vocabulary:
 
     def __post_init__(self) -> None:
         n = self.parents.shape[0]
-        if self.descriptors.shape != (n, DESCRIPTOR_BYTES) or self.descriptors.dtype != np.uint8:
-            raise DataError(f"vocabulary descriptors must be ({n}, {DESCRIPTOR_BYTES}) uint8, "
-                            f"got {self.descriptors.dtype} {self.descriptors.shape}")
+        # a caller's contract (read_vocabulary checks a file before building one): ValueError / TypeError
+        if self.descriptors.dtype != np.uint8:
+            raise TypeError(f"vocabulary descriptors must be uint8, got {self.descriptors.dtype}")
+        if self.descriptors.shape != (n, DESCRIPTOR_BYTES):
+            raise ValueError(f"vocabulary descriptors must be ({n}, {DESCRIPTOR_BYTES}), got {self.descriptors.shape}")
         if self.is_leaf.shape != (n,) or self.weights.shape != (n,):
-            raise DataError(f"vocabulary is_leaf / weights must be ({n},), got {self.is_leaf.shape} / "
-                            f"{self.weights.shape}")
+            raise ValueError(f"vocabulary is_leaf / weights must be ({n},), got {self.is_leaf.shape} / "
+                             f"{self.weights.shape}")
         if n == 0 or self.parents[0] != -1:
-            raise DataError("vocabulary node 0 must be the root (parent -1)")
+            raise ValueError("vocabulary node 0 must be the root (parent -1)")
 
     @property
     def n_nodes(self) -> int:
@@ -162,15 +164,17 @@ class Vocabulary:
         word_of_node[self.word_nodes] = np.arange(self.n_words)
         words = word_of_node[node]
         if (words < 0).any():
-            raise DataError("vocabulary tree has an inner node without children")
+            raise ValueError("vocabulary tree has an inner node without children")
         return words
 
 
 # ----------------------------------------------------------------------------------------- Hamming maths
 def _check_descriptors(descriptors: np.ndarray) -> np.ndarray:
     d = np.asarray(descriptors)
-    if d.ndim != 2 or d.shape[1] != DESCRIPTOR_BYTES or d.dtype != np.uint8:
-        raise DataError(f"ORB descriptors must be (M, {DESCRIPTOR_BYTES}) uint8, got {d.dtype} {d.shape}")
+    if d.dtype != np.uint8:
+        raise TypeError(f"ORB descriptors must be uint8, got {d.dtype}")
+    if d.ndim != 2 or d.shape[1] != DESCRIPTOR_BYTES:
+        raise ValueError(f"ORB descriptors must be (M, {DESCRIPTOR_BYTES}), got {d.shape}")
     return d
 
 
@@ -208,7 +212,7 @@ def bitwise_majority(descriptors: np.ndarray) -> np.ndarray:
     """
     d = _check_descriptors(descriptors)
     if d.shape[0] == 0:
-        raise DataError("the bitwise majority of an empty set is undefined")
+        raise ValueError("the bitwise majority of an empty set is undefined")
     counts = np.unpackbits(d, axis=1).sum(axis=0, dtype=np.int64)
     return np.packbits(2 * counts >= d.shape[0])
 
@@ -233,7 +237,7 @@ def kmedians(descriptors: np.ndarray, k: int, rng: np.random.Generator,
     d = _check_descriptors(descriptors)
     m = d.shape[0]
     if k < 2:
-        raise DataError(f"k-medians needs k >= 2, got {k}")
+        raise ValueError(f"k-medians needs k >= 2, got {k}")
     bits = _unpack(d)
     seeds = [int(rng.integers(m))]
     nearest = hamming_bits(bits, bits[seeds]).min(axis=1).astype(np.float64)
@@ -281,9 +285,9 @@ def build_vocabulary(descriptors_per_image: Sequence[np.ndarray], k: int = DEFAU
         The vocabulary, every leaf at depth ``levels`` with weight > 0.
     """
     if not 2 <= k <= 20:
-        raise DataError(f"vocabulary branching factor k must be in 2..20, got {k}")
+        raise ValueError(f"vocabulary branching factor k must be in 2..20, got {k}")
     if not 1 <= levels <= 10:
-        raise DataError(f"vocabulary depth L must be in 1..10, got {levels}")
+        raise ValueError(f"vocabulary depth L must be in 1..10, got {levels}")
     per_image = [_check_descriptors(d) for d in descriptors_per_image]
     if not per_image or sum(d.shape[0] for d in per_image) == 0:
         raise DataError("no ORB descriptors to build a vocabulary from")
@@ -344,7 +348,7 @@ def with_idf_weights(voc: Vocabulary, descriptors_per_image: Sequence[np.ndarray
     """
     n_docs = len(descriptors_per_image)
     if n_docs == 0:
-        raise DataError("idf weights need at least one training image")
+        raise ValueError("idf weights need at least one training image")
     doc_freq = np.zeros(voc.n_words, dtype=np.int64)
     for d in descriptors_per_image:
         if d.shape[0]:
@@ -366,8 +370,10 @@ def orb_descriptors(image: np.ndarray, n_features: int = 2000) -> np.ndarray:
         (M, 32) uint8 (M may be 0 for a blank image).
     """
     img = np.asarray(image)
-    if img.dtype != np.uint8 or img.ndim not in (2, 3):
-        raise DataError(f"an image must be (H, W) or (H, W, 3) uint8, got {img.dtype} {img.shape}")
+    if img.dtype != np.uint8:
+        raise TypeError(f"an image must be uint8, got {img.dtype}")
+    if img.ndim not in (2, 3):
+        raise ValueError(f"an image must be (H, W) or (H, W, 3), got shape {img.shape}")
     grey = img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
     orb = cv2.ORB_create(nfeatures=n_features, scaleFactor=1.2, nlevels=8, edgeThreshold=19,
                          patchSize=31, fastThreshold=20)
@@ -383,7 +389,7 @@ def build_vocabulary_from_images(images: Iterable[np.ndarray | PathLike], k: int
     """Extract ORB descriptors from images (arrays or image files) and build a vocabulary from them."""
     from pipeline.kitti.files import read_image
 
-    if not 2 <= k <= 20 or not 1 <= levels <= 10:
+    if not 2 <= k <= 20 or not 1 <= levels <= 10:  # the CLI's --k / --levels come here unchecked: DataError
         raise DataError(f"vocabulary needs k in 2..20 and L in 1..10, got k={k} L={levels}")
     items = list(images)
     if not items:

@@ -22,6 +22,17 @@ def kitti_samples() -> Path:
 
 
 @pytest.fixture
+def one_torch_thread():
+    """Torch on one thread: on a shared 2-core machine intra-op threads slow small models down many times."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+@pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(0)
 

@@ -37,7 +37,7 @@ def _vocabulary_images():
 def synth_sequence(n_frames: int = N_FRAMES_SYNTH) -> Optional[Path]:
     """Sequence 00 of the rendered embedded world if it has ``n_frames`` frames at 1242 x 375, else None."""
     from pipeline.kitti.files import read_png_info
-    from pipeline.runs.common import embedded_root
+    from pipeline.synth.presets import embedded_root
 
     root = embedded_root()
     root = root if root.is_absolute() else REPO / root

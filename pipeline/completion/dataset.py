@@ -8,6 +8,7 @@ rows, random horizontal flips) as float32 tensors; RGB in [0, 1], depths in metr
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
@@ -35,10 +36,13 @@ class FrameInputs:
 
 def prepare_inputs(rgb: np.ndarray, sparse: np.ndarray, gt: Optional[np.ndarray] = None, *,
                    rectification: bool = True, rectify_threshold_m: float = 1.0) -> FrameInputs:
-    """Pseudo depth, (optionally) rectified sparse depth and pseudo GT of one frame."""
+    """Pseudo depth, (optionally) rectified sparse depth and pseudo GT of one frame.
+
+    ValueError unless the arrays share one (H, W): a caller's contract (:func:`load_frame` checks the files).
+    """
     if rgb.shape[:2] != sparse.shape or (gt is not None and gt.shape != sparse.shape):
-        raise DataError(f"RGB {rgb.shape[:2]}, sparse {sparse.shape} and GT "
-                        f"{None if gt is None else gt.shape} must have the same (H, W)")
+        raise ValueError(f"RGB {rgb.shape[:2]}, sparse {sparse.shape} and GT "
+                         f"{None if gt is None else gt.shape} must have the same (H, W)")
     pseudo = pseudo_depth(sparse)
     sparse_in = rectify(sparse, pseudo, rectify_threshold_m) if rectification else sparse
     return FrameInputs(rgb, sparse, sparse_in, pseudo, gt, None if gt is None else pseudo_gt(gt))
@@ -74,12 +78,15 @@ def to_tensors(inputs: FrameInputs) -> dict[str, torch.Tensor]:
 
 
 def crop_window(shape: tuple[int, int], crop_h: int, crop_w: int, top_crop: int,
-                rng: np.random.Generator) -> tuple[int, int]:
-    """Random top-left (row, col) of a crop_h x crop_w window lying below the top ``top_crop`` rows."""
+                rng: np.random.Generator, path: Optional[os.PathLike | str] = None) -> tuple[int, int]:
+    """Random top-left (row, col) of a crop_h x crop_w window lying below the top ``top_crop`` rows.
+
+    DataError (naming ``path``, the frame's file) for a frame too small: its size comes from a user's file.
+    """
     H, W = shape
     top = min(top_crop, max(H - crop_h, 0))
     if H - top < crop_h or W < crop_w:
-        raise DataError(f"frame {W}x{H} is too small for {crop_w}x{crop_h} crops below row {top_crop}")
+        raise DataError(f"frame {W}x{H} is too small for {crop_w}x{crop_h} crops below row {top_crop}", path)
     return int(rng.integers(top, H - crop_h + 1)), int(rng.integers(0, W - crop_w + 1))
 
 
@@ -110,7 +117,7 @@ class CompletionCrops(torch.utils.data.Dataset):
                                 rectify_threshold_m=self.rectify_threshold_m)
         rng = np.random.default_rng([self.seed, self.epoch, i])
         crop_h, crop_w, top_crop = self.crop
-        r, c = crop_window(sparse.shape, crop_h, crop_w, top_crop, rng)
+        r, c = crop_window(sparse.shape, crop_h, crop_w, top_crop, rng, self.frames[i].sparse)
         flip = bool(rng.integers(2))
         out = {}
         for k, t in to_tensors(inputs).items():

@@ -18,6 +18,7 @@ import torch.nn.functional as F
 from pipeline.completion.dataset import FrameInputs, prepare_inputs, to_tensors
 from pipeline.completion.model import DCU, DIVISOR
 from pipeline.completion.postprocess import DYNAMIC, postprocess
+from pipeline.completion.rectify import check_threshold
 from pipeline.errors import DataError
 from pipeline.torchutil import autocast, device_for, eval_mode, load_checkpoint, load_state_strict
 
@@ -32,6 +33,8 @@ class Completion:
     dense: np.ndarray
     dense_pp: np.ndarray
     seconds: float  # network time (forward pass, with transfers)
+    seconds_prepare: float = 0.0  # pseudo depth, rectification, pseudo GT
+    seconds_pp: float = 0.0  # post-processing
 
 
 def pad_to_multiple(t: torch.Tensor, k: int = DIVISOR) -> torch.Tensor:
@@ -63,7 +66,11 @@ class Completer:
             raise DataError(f"checkpoint meta lacks {e.args[0]!r}: not a completion checkpoint", path) from None
         if width is not None and abs(float(width) - float(hp["width"])) > 1e-9:
             raise DataError(f"checkpoint has width {hp['width']}, but width {width} was asked for", path)
-        model = DCU(**hp)
+        try:  # the checkpoint's values reach the constructors: a bad one is the file's fault
+            model = DCU(**hp)
+            check_threshold(float(meta.get("rectify_threshold_m", 1.0)), "rectify_threshold_m")
+        except (ValueError, TypeError, DataError) as e:
+            raise DataError(f"checkpoint meta is not usable ({e})", path) from None
         load_state_strict(model, state, path)
         return cls(model, meta, device)
 
@@ -84,10 +91,14 @@ class Completer:
     def __call__(self, rgb: np.ndarray, sparse: np.ndarray, gt: Optional[np.ndarray] = None,
                  pp_threshold=DYNAMIC) -> Completion:
         """Complete one frame: RGB (H, W, 3) uint8 and sparse depth (H, W) [m] (GT only carried along)."""
+        t0 = time.perf_counter()
         inputs = prepare_inputs(rgb, sparse, gt, rectification=self.rectification,
                                 rectify_threshold_m=self.rectify_threshold_m)
+        t_prep = time.perf_counter() - t0
         dense, seconds = self.predict(inputs)
-        return Completion(inputs, dense, postprocess(dense, inputs.pseudo, pp_threshold), seconds)
+        t1 = time.perf_counter()
+        dense_pp = postprocess(dense, inputs.pseudo, pp_threshold)
+        return Completion(inputs, dense, dense_pp, seconds, t_prep, time.perf_counter() - t1)
 
 
 _CACHED: dict = {}

@@ -20,8 +20,6 @@ from typing import NamedTuple, Optional
 import torch
 from torch.nn import functional as F
 
-from pipeline.errors import DataError
-
 SSIM_WINDOW = 11
 SSIM_SIGMA = 1.5
 
@@ -38,9 +36,9 @@ class LossTerms(NamedTuple):
 
 def _check(name: str, t: torch.Tensor, like: Optional[torch.Tensor] = None) -> None:
     if t.ndim != 4 or t.shape[1] != 1:
-        raise DataError(f"{name} must be (B, 1, H, W), got {tuple(t.shape)}")
+        raise ValueError(f"{name} must be (B, 1, H, W), got {tuple(t.shape)}")
     if like is not None and t.shape != like.shape:
-        raise DataError(f"{name} must have the prediction's shape {tuple(like.shape)}, got {tuple(t.shape)}")
+        raise ValueError(f"{name} must have the prediction's shape {tuple(like.shape)}, got {tuple(t.shape)}")
 
 
 def _no_autocast(t: torch.Tensor):
@@ -89,9 +87,9 @@ def ssim_map(x: torch.Tensor, y: torch.Tensor, data_range_m: float = 1.0,
     _check("x", x)
     _check("y", y, x)
     if not (math.isfinite(data_range_m) and data_range_m > 0):
-        raise DataError(f"data_range_m must be > 0, got {data_range_m}")
+        raise ValueError(f"data_range_m must be > 0, got {data_range_m}")
     if min(x.shape[2], x.shape[3]) <= window // 2:
-        raise DataError(f"SSIM needs maps larger than {window // 2} px, got {tuple(x.shape[2:])}")
+        raise ValueError(f"SSIM needs maps larger than {window // 2} px, got {tuple(x.shape[2:])}")
     with _no_autocast(x):
         x64, y64 = x.double(), y.double()
         # moments around each map pair's mean (a constant per image) keep the variances exact enough
@@ -145,12 +143,12 @@ def total_loss(pred: torch.Tensor, gt: torch.Tensor, pseudo_gt: Optional[torch.T
         structural: include the structural loss in the total (the ablation switch).
     """
     if not (math.isfinite(lam) and lam >= 0):
-        raise DataError(f"lambda must be a finite value >= 0, got {lam}")
+        raise ValueError(f"lambda must be a finite value >= 0, got {lam}")
     ld = depth_loss(pred, gt)
     zero = ld.new_zeros(())
     if pseudo_gt is None:
         if structural:
-            raise DataError("the structural loss needs the pseudo GT, got None")
+            raise ValueError("the structural loss needs the pseudo GT, got None")
         return LossTerms(ld, ld, zero, zero)
     if structural:
         lg, ls = gradient_loss(pred, pseudo_gt), ssim_loss(pred, pseudo_gt, data_range_m)

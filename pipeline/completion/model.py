@@ -158,6 +158,7 @@ class DCU(nn.Module):
 
     def __init__(self, width: float = 1.0, residual: bool = True, depth_input: str = "sparse_pseudo"):
         super().__init__()
+        # DataError, not ValueError: a checkpoint's meta reaches here unchecked (Completer.from_checkpoint)
         if not (isinstance(width, (int, float)) and 0 < width <= 4):
             raise DataError(f"width must be in (0, 4], got {width!r}")
         if depth_input not in DEPTH_INPUTS:
@@ -203,26 +204,27 @@ class DCU(nn.Module):
         return {"width": self.width, "residual": self.residual, "depth_input": self.depth_input}
 
     def check_inputs(self, rgb: torch.Tensor, sparse: torch.Tensor, pseudo: Optional[torch.Tensor]) -> None:
-        """Raise DataError unless the shapes, sizes, dtypes and RGB range are what :meth:`forward` takes."""
+        """Raise ValueError (shape, size, RGB range) or TypeError (dtype) unless the inputs are what :meth:`forward`
+        takes (a caller's contract: files reach here only through checked readers)."""
         if rgb.ndim != 4 or rgb.shape[1] != 3:
-            raise DataError(f"rgb must be (B, 3, H, W), got {tuple(rgb.shape)}")
+            raise ValueError(f"rgb must be (B, 3, H, W), got {tuple(rgb.shape)}")
         B, _, H, W = rgb.shape
         needs_pseudo = self.residual or self.depth_input == "sparse_pseudo"
         maps = [("sparse", sparse)] + ([("pseudo", pseudo)] if needs_pseudo or pseudo is not None else [])
         if needs_pseudo and pseudo is None:
-            raise DataError("this unit needs the pseudo depth (residual output or sparse_pseudo input), got None")
+            raise ValueError("this unit needs the pseudo depth (residual output or sparse_pseudo input), got None")
         for name, t in maps:
             if t.ndim != 4 or tuple(t.shape) != (B, 1, H, W):
-                raise DataError(f"{name} must be (B, 1, H, W) = {(B, 1, H, W)} like rgb, got {tuple(t.shape)}")
+                raise ValueError(f"{name} must be (B, 1, H, W) = {(B, 1, H, W)} like rgb, got {tuple(t.shape)}")
         for name, t in [("rgb", rgb)] + maps:
             if not t.dtype.is_floating_point:
-                raise DataError(f"{name} must be a float tensor, got {t.dtype}")
+                raise TypeError(f"{name} must be a float tensor, got {t.dtype}")
         if H % DIVISOR or W % DIVISOR:
-            raise DataError(f"H and W must be divisible by {DIVISOR}, got H={H}, W={W} "
-                            f"(crop or pad, e.g. to {H - H % DIVISOR}x{W - W % DIVISOR})")
+            raise ValueError(f"H and W must be divisible by {DIVISOR}, got H={H}, W={W} "
+                             f"(crop or pad, e.g. to {H - H % DIVISOR}x{W - W % DIVISOR})")
         lo, hi = torch.aminmax(rgb.detach())
         if float(lo) < -1e-3 or float(hi) > 1.0 + 1e-3:
-            raise DataError(f"rgb must be in [0, 1] (uint8 / 255), got values in [{float(lo):.3g}, {float(hi):.3g}]")
+            raise ValueError(f"rgb must be in [0, 1] (uint8 / 255), got values in [{float(lo):.3g}, {float(hi):.3g}]")
 
     def forward(self, rgb: torch.Tensor, sparse: torch.Tensor, pseudo: Optional[torch.Tensor] = None) -> torch.Tensor:
         """Depth (B, 1, H, W) float32 [m] from RGB (B, 3, H, W) in [0, 1] and sparse / pseudo depth (B, 1, H, W) [m]."""

@@ -19,7 +19,6 @@ from typing import Optional, Union
 import numpy as np
 
 from pipeline.completion.rectify import check_depth_pair, check_threshold
-from pipeline.errors import DataError
 
 DYNAMIC = "dynamic"
 #: The dynamic rule as (upper edge of the range band [m], threshold [m]); bands are [0, 10), [10, 40], (40, inf).
@@ -27,6 +26,17 @@ DYNAMIC_BANDS_M = ((10.0, 0.1), (40.0, 0.3), (float("inf"), 0.5))
 RANGE_FROM = ("pseudo", "pred")
 
 Threshold = Union[float, str, None]
+
+
+PP_MODES = ("dynamic", "global", "none")
+
+
+def pp_threshold(mode: str, threshold_m: float) -> Threshold:
+    """The ``postprocess`` threshold of a config's ``pp_mode`` / ``pp_threshold_m``: ``"dynamic"``, the global
+    threshold [m], or None (no post-processing)."""
+    if mode not in PP_MODES:
+        raise ValueError(f"pp_mode must be one of {PP_MODES}, got {mode!r}")
+    return {"dynamic": DYNAMIC, "global": float(threshold_m), "none": None}[mode]
 
 
 def dynamic_threshold(range_m: np.ndarray) -> np.ndarray:
@@ -54,10 +64,10 @@ def keep_mask(pred_m: np.ndarray, pseudo_m: np.ndarray, threshold: Threshold = D
     if threshold is None:
         return has
     if range_from not in RANGE_FROM:
-        raise DataError(f"range_from must be one of {RANGE_FROM}, got {range_from!r}")
+        raise ValueError(f"range_from must be one of {RANGE_FROM}, got {range_from!r}")
     if isinstance(threshold, str):
         if threshold != DYNAMIC:
-            raise DataError(f"threshold must be a value in metres, {DYNAMIC!r} or None, got {threshold!r}")
+            raise ValueError(f"threshold must be a value in metres, {DYNAMIC!r} or None, got {threshold!r}")
         thr = dynamic_threshold(pseudo if range_from == "pseudo" else pred)
     else:
         thr = np.float32(check_threshold(threshold, "threshold"))
@@ -73,8 +83,10 @@ def postprocess(pred_m: np.ndarray, pseudo_m: np.ndarray, threshold: Threshold =
     keep = keep_mask(pred_m, pseudo_m, threshold, range_from)
     if out is None:
         out = np.zeros(keep.shape, np.float32)
-    elif out.shape != keep.shape or out.dtype != np.float32:
-        raise DataError(f"out must be a float32 array of shape {keep.shape}")
+    elif out.dtype != np.float32:
+        raise TypeError(f"out must be a float32 array, got dtype {out.dtype}")
+    elif out.shape != keep.shape:
+        raise ValueError(f"out must have shape {keep.shape}, got {out.shape}")
     else:
         out.fill(0.0)
     np.copyto(out, pred_m, where=keep, casting="same_kind")

@@ -38,7 +38,7 @@ from typing import Optional
 import cv2
 import numpy as np
 
-from pipeline.errors import ConfigError, DataError
+from pipeline.errors import ConfigError
 
 #: Kernels of the fill (uint8 structuring elements).
 DIAMOND_KERNEL_5 = np.array([[0, 0, 1, 0, 0],
@@ -90,14 +90,16 @@ PAPER_FILL = FillConfig()
 
 
 def _check_depth(depth_m: np.ndarray, name: str) -> np.ndarray:
-    """Return ``depth_m`` as a C-contiguous float32 (H, W) array, raising DataError for a wrong shape or dtype."""
-    if not isinstance(depth_m, np.ndarray) or depth_m.ndim != 2:
-        got = getattr(depth_m, "shape", type(depth_m).__name__)
-        raise DataError(f"{name} must be an (H, W) depth map in metres, got shape {got}")
+    """Return ``depth_m`` as a C-contiguous float32 (H, W) array; TypeError for a wrong type or dtype, ValueError
+    for a wrong shape (a caller's contract: depth files are checked by their readers)."""
+    if not isinstance(depth_m, np.ndarray):
+        raise TypeError(f"{name} must be an (H, W) numpy depth map in metres, got {type(depth_m).__name__}")
+    if depth_m.ndim != 2:
+        raise ValueError(f"{name} must be an (H, W) depth map in metres, got shape {depth_m.shape}")
     if not np.issubdtype(depth_m.dtype, np.floating):
-        raise DataError(f"{name} must be float depth in metres (float32), got dtype {depth_m.dtype}")
+        raise TypeError(f"{name} must be float depth in metres (float32), got dtype {depth_m.dtype}")
     if depth_m.shape[0] < 1 or depth_m.shape[1] < 1:
-        raise DataError(f"{name} must not be empty, got shape {depth_m.shape}")
+        raise ValueError(f"{name} must not be empty, got shape {depth_m.shape}")
     return np.ascontiguousarray(depth_m, dtype=np.float32)
 
 
@@ -131,11 +133,14 @@ class IPBasicFill:
         """
         d = _check_depth(depth_m, "depth")
         if d.shape != self.shape:
-            raise DataError(f"depth map shape must be {self.shape} (this filler's size), got {d.shape}")
+            raise ValueError(f"depth map shape must be {self.shape} (this filler's size), got {d.shape}")
         if out is None:
             out = np.empty(self.shape, np.float32)
-        elif out.shape != self.shape or out.dtype != np.float32 or not out.flags.c_contiguous:
-            raise DataError(f"out must be a C-contiguous float32 array of shape {self.shape}")
+        elif out.dtype != np.float32:
+            raise TypeError(f"out must be a float32 array, got dtype {out.dtype}")
+        elif out.shape != self.shape or not out.flags.c_contiguous:
+            raise ValueError(f"out must be a C-contiguous array of shape {self.shape}, got shape {out.shape}"
+                             f"{'' if out.flags.c_contiguous else ' (not C-contiguous)'}")
         cfg = self.config
         a, b, m = self._a, self._b, self._m
         top = cfg.max_depth_m

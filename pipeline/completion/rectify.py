@@ -10,29 +10,30 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.errors import DataError
-
 #: Default rectification threshold [m].
 DEFAULT_RECTIFY_THRESHOLD_M = 1.0
 
 
 def check_depth_pair(a: np.ndarray, b: np.ndarray, name_a: str, name_b: str) -> tuple[np.ndarray, np.ndarray]:
-    """Both maps as float32 (H, W) of one shape; DataError naming the map otherwise."""
+    """Both maps as float32 (H, W) of one shape; otherwise TypeError (type, dtype) or ValueError (shape) naming
+    the map (a caller's contract: depth files are checked by their readers)."""
     for x, name in ((a, name_a), (b, name_b)):
-        if not isinstance(x, np.ndarray) or x.ndim != 2:
-            raise DataError(f"{name} must be an (H, W) depth map in metres, got shape {getattr(x, 'shape', None)}")
+        if not isinstance(x, np.ndarray):
+            raise TypeError(f"{name} must be an (H, W) numpy depth map in metres, got {type(x).__name__}")
+        if x.ndim != 2:
+            raise ValueError(f"{name} must be an (H, W) depth map in metres, got shape {x.shape}")
         if not np.issubdtype(x.dtype, np.floating):
-            raise DataError(f"{name} must be float depth in metres, got dtype {x.dtype}")
+            raise TypeError(f"{name} must be float depth in metres, got dtype {x.dtype}")
     if a.shape != b.shape:
-        raise DataError(f"{name_a} and {name_b} must have the same shape, got {a.shape} and {b.shape}")
+        raise ValueError(f"{name_a} and {name_b} must have the same shape, got {a.shape} and {b.shape}")
     return a.astype(np.float32, copy=False), b.astype(np.float32, copy=False)
 
 
 def check_threshold(threshold_m: float, name: str = "threshold_m") -> float:
-    """Return ``threshold_m`` as a float, raising DataError unless it is finite and > 0."""
+    """Return ``threshold_m`` as a float, raising ValueError unless it is finite and > 0."""
     t = float(threshold_m)
     if not (np.isfinite(t) and t > 0):
-        raise DataError(f"{name} must be a finite value > 0 m, got {threshold_m}")
+        raise ValueError(f"{name} must be a finite value > 0 m, got {threshold_m}")
     return t
 
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.errors import DataError
 from pipeline.kitti.calib import Calib
 from pipeline.kitti.geometry import depth_map_to_rect, rect_to_velo
 
@@ -39,7 +38,7 @@ def subsample_lines(sparse_m: np.ndarray, calib: Calib, keep_every: int, cam: in
                     beams_deg: np.ndarray = HDL64E_ELEVATIONS_DEG) -> np.ndarray:
     """Sparse depth (H, W) [m] keeping only every ``keep_every``-th LiDAR beam (1: unchanged)."""
     if keep_every < 1:
-        raise DataError(f"keep_every must be >= 1, got {keep_every}")
+        raise ValueError(f"keep_every must be >= 1, got {keep_every}")
     d = np.asarray(sparse_m, np.float32)
     if keep_every == 1:
         return d.copy()

@@ -2,18 +2,26 @@
 
 Per epoch every training frame gives one random crop (new crop and flip each epoch); Adam with the paper's
 schedule (``lr`` for ``lr_hold_epochs`` epochs, then halved every ``lr_step_epochs``). After every epoch the
-rank-0 process writes ``last.pt`` (model, optimiser, epoch: a killed run resumes from it) and appends to
-``loss.csv``; at the end ``model.pt`` holds the weights and the settings needed to rebuild the unit.
+rank-0 process writes ``last.pt`` (model, optimiser, epoch) and appends to ``loss.csv``; at the end ``model.pt``
+holds the weights and the settings needed to rebuild the unit.
+
+Resume rule (:func:`pipeline.torchutil.resume_state`): both files record ``train_settings`` (the config's
+:data:`~pipeline.config.completion.COMPLETION_TRAIN_KEYS`, the seed and a digest of the training frame names)
+and their ``train_hash``; a ``last.pt`` is resumed only when its hash equals this run's and it has not trained
+past ``epochs``, otherwise training starts over. ``batch_size`` is the global batch (each of ``world_size``
+ranks loads ``batch_size // world_size``).
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
+import logging
 import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Callable, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 import torch
 from torch.utils.data import DataLoader, DistributedSampler
@@ -21,7 +29,7 @@ from torch.utils.data import DataLoader, DistributedSampler
 from pipeline.completion.dataset import CompletionCrops
 from pipeline.completion.losses import total_loss
 from pipeline.completion.model import Switches, build_dcu, count_parameters
-from pipeline.config.completion import CompletionConfig
+from pipeline.config.completion import COMPLETION_TRAIN_KEYS, CompletionConfig
 from pipeline.fsutil import atomic_path
 from pipeline.kitti.layouts import DepthFrame
 from pipeline.torchutil import (
@@ -29,13 +37,16 @@ from pipeline.torchutil import (
     autocast,
     barrier,
     init_distributed,
-    load_checkpoint,
     load_state_strict,
+    per_rank_batch,
+    resume_state,
     save_checkpoint,
     seed_everything,
+    training_hash,
     unwrap,
 )
 
+_log = logging.getLogger("pipeline")
 LOSS_COLUMNS = ("epoch", "lr", "loss", "l_depth", "l_grad", "l_ssim", "seconds")
 
 
@@ -48,20 +59,42 @@ def lr_at_epoch(cfg: CompletionConfig, epoch: int) -> float:
 
 @dataclass(frozen=True)
 class TrainResult:
-    """Where the weights went and how training ended."""
+    """Where the weights went and how training ended (``final_loss`` NaN when no epoch ran in this call).
+
+    ``train_hash`` is the hash of the run's training settings, as recorded in ``model.pt``'s meta.
+    """
 
     weights: Path
     epochs: int
     final_loss: float
     parameters: int
     seconds: float
+    train_hash: str = ""
 
 
-def checkpoint_meta(cfg: CompletionConfig, model: torch.nn.Module, epoch: int, seed: int, data: str) -> dict:
-    """Everything a checkpoint records besides tensors: the unit's hyper-parameters and how it was trained."""
-    return {**unwrap(model).hparams, "rectification": cfg.rectification,
+def training_settings(cfg: CompletionConfig, seed: int, frame_names: Sequence[str]) -> dict[str, Any]:
+    """The values that shape the trained weights: the training keys, the seed and the training frames.
+
+    ``frame_names`` are the frames actually trained on (after ``max_train_frames``); they enter as their count
+    and a sha256 of the names in order (16 hex digits), so the meta stays small on KITTI's 86k frames.
+    """
+    names = "\n".join(frame_names).encode()
+    return {**{k: getattr(cfg, k) for k in COMPLETION_TRAIN_KEYS}, "seed": int(seed),
+            "frames": len(frame_names), "frames_sha256": hashlib.sha256(names).hexdigest()[:16]}
+
+
+def checkpoint_meta(cfg: CompletionConfig, model: torch.nn.Module, epoch: int, seed: int, data: str,
+                    settings: Optional[dict[str, Any]] = None) -> dict:
+    """Everything a checkpoint records besides tensors: the unit's hyper-parameters and how it was trained.
+
+    With ``settings`` (:func:`training_settings`), also ``train_settings`` and their ``train_hash``.
+    """
+    meta = {**unwrap(model).hparams, "rectification": cfg.rectification,
             "rectify_threshold_m": cfg.rectify_threshold_m, "structural_loss": cfg.structural_loss,
             "epoch": epoch, "seed": seed, "data": data, "config": asdict(cfg)}
+    if settings is not None:
+        meta.update(train_settings=dict(settings), train_hash=training_hash(settings))
+    return meta
 
 
 def _write_loss_plot(csv_path: Path, png_path: Path) -> None:
@@ -90,30 +123,39 @@ def _write_loss_plot(csv_path: Path, png_path: Path) -> None:
 
 def train_completion(frames: Sequence[DepthFrame], cfg: CompletionConfig, out_dir: Path, *, seed: int = 0,
                      data_label: str = "", progress: Optional[Callable[[str], None]] = None) -> TrainResult:
-    """Train one unit on ``frames`` with ``cfg``; resumes from ``out_dir/last.pt`` when it exists."""
+    """Train one unit on ``frames`` with ``cfg``.
+
+    Resumes from ``out_dir/last.pt`` only when it was made with the same training settings (module docstring);
+    ``cfg.batch_size`` is the global batch over all ranks.
+    """
     out_dir = Path(out_dir)
     env, device = init_distributed(cfg.device)
+    rank_batch = per_rank_batch(cfg.batch_size, env.world_size)
+    if env.is_main and rank_batch * env.world_size != cfg.batch_size:
+        _log.info("batch_size %d over %d ranks: %d per rank, %d per step", cfg.batch_size, env.world_size,
+                  rank_batch, rank_batch * env.world_size)
     seed_everything(seed + env.rank)
+    frames = list(frames)[: cfg.max_train_frames] if cfg.max_train_frames else list(frames)
+    settings = training_settings(cfg, seed, [f.name for f in frames])
     switches = Switches(cfg.rectification, cfg.structural_loss, cfg.residual)
     model = build_dcu(cfg.width, switches).to(device)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     start_epoch = 0
     last = out_dir / "last.pt"
-    if last.is_file():
-        state = load_checkpoint(last, map_location=device)
+    state = resume_state(last, training_hash(settings), device, _log.info if env.is_main else None,
+                         values=settings, epochs=cfg.epochs)
+    if state is not None:
         load_state_strict(model, state, last)
         opt.load_state_dict(state["optimizer"])
         start_epoch = int(state["meta"]["epoch"]) + 1
     ddp = model
     if env.distributed:
         ddp = torch.nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
-    frames = list(frames)[: cfg.max_train_frames] if cfg.max_train_frames else list(frames)
     data = CompletionCrops(frames, cfg.crop_h, cfg.crop_w, cfg.top_crop, rectification=cfg.rectification,
                            rectify_threshold_m=cfg.rectify_threshold_m, seed=seed)
     sampler = DistributedSampler(data, env.world_size, env.rank, shuffle=True, seed=seed) if env.distributed else None
-    per_rank_batch = max(1, cfg.batch_size // env.world_size)
     generator = torch.Generator().manual_seed(seed)
-    loader = DataLoader(data, batch_size=per_rank_batch, shuffle=sampler is None, sampler=sampler,
+    loader = DataLoader(data, batch_size=rank_batch, shuffle=sampler is None, sampler=sampler,
                         num_workers=cfg.loader_workers, drop_last=False, generator=generator,
                         persistent_workers=False)
     csv_path, png_path = out_dir / "loss.csv", out_dir / "loss.png"
@@ -152,7 +194,7 @@ def train_completion(frames: Sequence[DepthFrame], cfg: CompletionConfig, out_di
             row = [epoch, f"{lr:.6g}"] + [f"{m:.6g}" for m in means] + [f"{time.perf_counter() - t0:.2f}"]
             with csv_path.open("a") as f:
                 f.write(",".join(map(str, row)) + "\n")
-            save_checkpoint(last, model, checkpoint_meta(cfg, model, epoch, seed, data_label), opt)
+            save_checkpoint(last, model, checkpoint_meta(cfg, model, epoch, seed, data_label, settings), opt)
             _write_loss_plot(csv_path, png_path)
             if progress is not None:
                 progress(f"epoch {epoch + 1}/{cfg.epochs}: loss {means[0]:.4g} (depth {means[1]:.4g}, "
@@ -160,6 +202,7 @@ def train_completion(frames: Sequence[DepthFrame], cfg: CompletionConfig, out_di
         barrier()
     weights = out_dir / "model.pt"
     if env.is_main:
-        save_checkpoint(weights, model, checkpoint_meta(cfg, model, cfg.epochs - 1, seed, data_label))
+        save_checkpoint(weights, model, checkpoint_meta(cfg, model, cfg.epochs - 1, seed, data_label, settings))
     barrier()
-    return TrainResult(weights, cfg.epochs, final, count_parameters(unwrap(model)), time.perf_counter() - t_start)
+    return TrainResult(weights, cfg.epochs, final, count_parameters(unwrap(model)), time.perf_counter() - t_start,
+                       training_hash(settings))

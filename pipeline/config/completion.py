@@ -29,6 +29,8 @@ class CompletionConfig:
     crop_h: int = field(default=256, metadata={"min": 16})
     crop_w: int = field(default=512, metadata={"min": 16})
     top_crop: int = field(default=100, metadata={"min": 0})
+    # the GLOBAL batch (the paper's 12): under torchrun each rank loads batch_size // world_size
+    # (pipeline.torchutil.per_rank_batch; the remainder is dropped, fewer samples than ranks is an error)
     batch_size: int = field(default=12, metadata={"min": 1})
     epochs: int = field(default=25, metadata={"min": 1})
     lr: float = field(default=1e-3, metadata={"gt": 0})
@@ -36,6 +38,8 @@ class CompletionConfig:
     lr_step_epochs: int = field(default=5, metadata={"min": 1})
     max_train_frames: Optional[int] = field(default=None, metadata={"min": 1})
     loader_workers: int = field(default=0, metadata={"min": 0})
+    # auto, cpu, cuda or cuda:N; an explicit cuda:N is kept in a plain run and refused under a multi-rank
+    # torchrun job, where cuda / auto give each rank cuda:<LOCAL_RANK> (pipeline.torchutil.rank_device)
     device: str = "auto"
     weights: Optional[str] = None
     pp_mode: Literal["dynamic", "global", "none"] = "dynamic"
@@ -48,3 +52,19 @@ class CompletionConfig:
                 raise ConfigError(f"must be divisible by 16, got {getattr(self, name)}", key + name)
         if self.device not in ("auto", "cpu", "cuda") and not self.device.startswith("cuda:"):
             raise ConfigError(f"must be auto, cpu, cuda or cuda:N, got {self.device!r}", key + "device")
+
+
+# The settings that shape the trained weights. A training state (last.pt) is resumed, and a finished training
+# stage reused, only when these match (pipeline.torchutil.resume_state; the trainer adds the seed and the
+# training frame list). Left out on purpose:
+#   epochs            -- more epochs on the same settings continue the run (the lr schedule does not depend on
+#                        the total); the training stage adds it back (COMPLETION_STAGE_KEYS) so that it reruns
+#   loader_workers    -- how many processes read the crops; crops and flips are seeded per frame and epoch
+#   device            -- where the same arithmetic runs (cpu / which GPU)
+#   weights           -- the checkpoint used at inference, not made by training
+#   pp_mode, pp_threshold_m -- post-processing of predictions, applied after the network
+COMPLETION_TRAIN_KEYS = ("width", "rectification", "structural_loss", "residual", "rectify_threshold_m",
+                         "loss_lambda", "crop_h", "crop_w", "top_crop", "batch_size", "lr", "lr_hold_epochs",
+                         "lr_step_epochs", "max_train_frames")
+# What a finished training stage depends on: the training keys and the number of epochs asked for.
+COMPLETION_STAGE_KEYS = COMPLETION_TRAIN_KEYS + ("epochs",)

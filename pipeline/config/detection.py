@@ -32,6 +32,8 @@ class DetectionConfig:
     n_points: int = field(default=256, metadata={"min": 16})
     m_points: int = field(default=128, metadata={"min": 8})
     epochs: int = field(default=10, metadata={"min": 1})
+    # the GLOBAL batch: under torchrun each rank loads batch_size // world_size, which must stay >= 2 for
+    # BatchNorm (pipeline.torchutil.per_rank_batch; the remainder is dropped)
     batch_size: int = field(default=32, metadata={"min": 2})
     lr: float = field(default=1e-3, metadata={"gt": 0})
     lr_decay: float = field(default=0.5, metadata={"gt": 0, "max": 1})
@@ -47,6 +49,8 @@ class DetectionConfig:
     min_points: int = field(default=5, metadata={"min": 1})
     max_train_frames: Optional[int] = field(default=None, metadata={"min": 1})
     seed: int = field(default=0, metadata={"min": 0})
+    # auto, cpu, cuda or cuda:N; an explicit cuda:N is kept in a plain run and refused under a multi-rank
+    # torchrun job, where cuda / auto give each rank cuda:<LOCAL_RANK> (pipeline.torchutil.rank_device)
     device: str = "auto"
     infer_batch_size: int = field(default=64, metadata={"min": 1})
     weights_dir: Optional[str] = None

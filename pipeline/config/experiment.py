@@ -25,19 +25,13 @@ class DataConfig:
 
 @dataclass(frozen=True)
 class RunConfig:
-    """How per-frame stages execute: worker processes and the shard ``index/count`` of the frames to do."""
+    """Settings of a run as a whole: the random seed of training.
 
-    workers: int = field(default=1, metadata={"min": 1, "max": 256})
-    shard_index: int = field(default=0, metadata={"min": 0})
-    shard_count: int = field(default=1, metadata={"min": 1})
+    Worker processes and shards are command-line arguments (``--workers N``, ``--shard i/N``), not config keys:
+    they say how a run is split, not what it computes, so they stay out of the config and its hashes.
+    """
+
     seed: int = field(default=0, metadata={"min": 0})
-
-    def validate(self, prefix: str) -> None:
-        from pipeline.errors import ConfigError
-
-        if self.shard_index >= self.shard_count:
-            raise ConfigError(f"must be < shard_count ({self.shard_count}), got {self.shard_index}",
-                              f"{prefix}.shard_index" if prefix else "shard_index")
 
 
 @dataclass(frozen=True)

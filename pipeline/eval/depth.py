@@ -25,22 +25,25 @@ from typing import Iterable, Iterator, Optional
 import numpy as np
 
 from pipeline.errors import DataError
+from pipeline.fsutil import list_files
 from pipeline.kitti.files import read_depth_png, read_png_info
 
 DEVKIT_MISSING_M = -1.0
 """Depth the devkit gives a pixel that has no prediction after filling (its internal "invalid" marker)."""
 
 
+# Shape checks of arrays a caller passes raise ValueError (a programming error, shown with its traceback);
+# problems of a user's file (sizes, no valid GT pixel) raise DataError, naming the file where it is known.
 def _check_map(x: np.ndarray, name: str) -> np.ndarray:
     x = np.asarray(x)
     if x.ndim != 2:
-        raise DataError(f"{name} must be an (H, W) depth map, got shape {x.shape}")
+        raise ValueError(f"{name} must be an (H, W) depth map, got shape {x.shape}")
     return x
 
 
 def _check_same_shape(a: np.ndarray, b: np.ndarray, name_a: str, name_b: str) -> None:
     if a.shape != b.shape:
-        raise DataError(f"{name_a} is {a.shape} but {name_b} is {b.shape}: they must have the same (H, W)")
+        raise ValueError(f"{name_a} is {a.shape} but {name_b} is {b.shape}: they must have the same (H, W)")
 
 
 # ----------------------------------------------------------------------------------------- devkit
@@ -198,7 +201,7 @@ def evaluate_depth(pairs: Iterable[tuple[str, np.ndarray, np.ndarray]], fill: bo
         except DataError as e:
             raise DataError(e.message, e.path or name) from None
     if not per_frame:
-        raise DataError("no images to evaluate")
+        raise ValueError("no images to evaluate")
     vals = np.array([[e.mae_m, e.rmse_m, e.imae_per_m, e.irmse_per_m] for e in per_frame.values()])
     m = vals.mean(axis=0)
     return DepthEvaluation(len(per_frame), float(m[0]), float(m[1]), float(m[2]), float(m[3]), per_frame)
@@ -214,7 +217,7 @@ def depth_png_pairs(gt_dir: os.PathLike | str, pred_dir: os.PathLike | str) -> l
     for d, what in ((gt_dir, "ground-truth"), (pred_dir, "prediction")):
         if not d.is_dir():
             raise DataError(f"{what} folder not found", d)
-    gts = sorted(p for p in gt_dir.rglob("*.png") if p.is_file())
+    gts = list_files(gt_dir, "*.png", recursive=True)
     if not gts:
         raise DataError("no PNG files found", gt_dir)
     pairs = []
@@ -288,7 +291,7 @@ def edge_mask(pseudo_gt_m: np.ndarray) -> np.ndarray:
     """
     d = _check_map(pseudo_gt_m, "pseudo ground truth").astype(np.float64)
     if min(d.shape) < 2:
-        raise DataError(f"pseudo ground truth must be at least 2x2, got {d.shape}")
+        raise ValueError(f"pseudo ground truth must be at least 2x2, got {d.shape}")
     gy, gx = np.gradient(d)
     mag = np.hypot(gx, gy)
     return mag > mag.mean()

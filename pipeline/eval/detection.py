@@ -39,6 +39,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from pipeline.errors import DataError
+from pipeline.fsutil import list_files
 from pipeline.kitti.files import Labels, read_id_list, read_labels
 from pipeline.kitti.geometry import box_corners
 
@@ -74,7 +75,7 @@ _CHUNK = 1 << 16  # pairs per polygon-clipping batch (bounds memory)
 def _check_boxes(b: np.ndarray, cols: int, name: str) -> np.ndarray:
     b = np.asarray(b, dtype=np.float64)
     if b.ndim != 2 or b.shape[1] != cols:
-        raise DataError(f"{name} must be (N, {cols}), got {b.shape}")
+        raise ValueError(f"{name} must be (N, {cols}), got {b.shape}")
     return b
 
 
@@ -84,7 +85,7 @@ def overlap_2d_pairs(a: np.ndarray, b: np.ndarray, criterion: str = "union") -> 
     a = _check_boxes(a, 4, "boxes a")
     b = _check_boxes(b, 4, "boxes b")
     if a.shape != b.shape:
-        raise DataError(f"paired boxes must have the same shape, got {a.shape} and {b.shape}")
+        raise ValueError(f"paired boxes must have the same shape, got {a.shape} and {b.shape}")
     iw = np.minimum(a[:, 2], b[:, 2]) - np.maximum(a[:, 0], b[:, 0])
     ih = np.minimum(a[:, 3], b[:, 3]) - np.maximum(a[:, 1], b[:, 1])
     hit = (iw > 0) & (ih > 0)
@@ -137,7 +138,7 @@ def convex_intersection_area(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     if a.ndim != 3 or a.shape[1:] != (4, 2) or a.shape != b.shape:
-        raise DataError(f"paired quadrilaterals must both be (P, 4, 2), got {a.shape} and {b.shape}")
+        raise ValueError(f"paired quadrilaterals must both be (P, 4, 2), got {a.shape} and {b.shape}")
     p = a.shape[0]
     if p == 0:
         return np.zeros(0)
@@ -219,7 +220,7 @@ def _check_pair7(a, b):
     a = _check_boxes(a, 7, "3D boxes a")
     b = _check_boxes(b, 7, "3D boxes b")
     if a.shape != b.shape:
-        raise DataError(f"paired boxes must have the same shape, got {a.shape} and {b.shape}")
+        raise ValueError(f"paired boxes must have the same shape, got {a.shape} and {b.shape}")
     return a, b
 
 
@@ -505,11 +506,11 @@ def evaluate_detection(gt_frames: Sequence[Labels], det_frames: Sequence[Labels]
         loose: use the devkit's second set of overlap thresholds.
     """
     if len(gt_frames) != len(det_frames):
-        raise DataError(f"{len(gt_frames)} ground-truth frames but {len(det_frames)} detection frames")
+        raise ValueError(f"{len(gt_frames)} ground-truth frames but {len(det_frames)} detection frames")
     classes = tuple(classes)
     for c in classes:
         if c not in CLASSES:
-            raise DataError(f"unknown class {c!r}; known: {', '.join(CLASSES)}")
+            raise ValueError(f"unknown class {c!r}; known: {', '.join(CLASSES)}")
     n_frames = len(gt_frames)
     G = _flatten(gt_frames, False, "ground truth")
     D = _flatten(det_frames, True, "detections")
@@ -669,7 +670,7 @@ def read_detection_frames(label_dir: os.PathLike | str, result_dir: os.PathLike 
     if not result_dir.is_dir():
         raise DataError("result folder not found", result_dir)
     if ids is None:
-        ids = sorted(p.stem for p in label_dir.glob("*.txt"))
+        ids = [p.stem for p in list_files(label_dir, "*.txt")]
         if not ids:
             raise DataError("no label files (*.txt) found", label_dir)
     gts, dets = [], []

@@ -101,10 +101,13 @@ class OdometryResult:
         }
 
 
+# A wrong array shape or argument is a caller's error (ValueError); what a user's pose files can hold (non-finite
+# values, pose counts or frame indices that do not fit the ground truth, too few poses) is a DataError, which
+# evaluate_odometry_files ties to the estimate's file.
 def _check_poses(poses: np.ndarray, name: str) -> np.ndarray:
     poses = np.asarray(poses, dtype=np.float64)
     if poses.ndim != 3 or poses.shape[1:] != (4, 4):
-        raise DataError(f"{name} must be (N, 4, 4) poses, got {poses.shape}")
+        raise ValueError(f"{name} must be (N, 4, 4) poses, got {poses.shape}")
     if not np.isfinite(poses).all():
         raise DataError(f"{name} hold non-finite values")
     return poses
@@ -138,14 +141,14 @@ def segment_errors(poses_gt: np.ndarray, poses_est: np.ndarray, est_frames: Opti
     n = gt.shape[0]
     if est_frames is None:
         if est.shape[0] != n:
-            raise DataError(f"{est.shape[0]} estimated poses for {n} ground-truth poses")
+            raise ValueError(f"{est.shape[0]} estimated poses for {n} ground-truth poses")
         lookup = np.arange(n)
     else:
         est_frames = np.asarray(est_frames, dtype=np.int64)
         if est_frames.shape != (est.shape[0],):
-            raise DataError(f"est_frames must be ({est.shape[0]},), got {est_frames.shape}")
+            raise ValueError(f"est_frames must be ({est.shape[0]},), got {est_frames.shape}")
         if est_frames.size and (est_frames.min() < 0 or est_frames.max() >= n or np.any(np.diff(est_frames) <= 0)):
-            raise DataError(f"estimated frame indices must be increasing and within 0..{n - 1}")
+            raise ValueError(f"estimated frame indices must be increasing and within 0..{n - 1}")
         lookup = np.full(n, -1, np.int64)
         lookup[est_frames] = np.arange(est_frames.size)
     dist = trajectory_distances(gt[:, :3, 3])
@@ -187,12 +190,12 @@ def align_trajectory(traj_est: PosePath3D, traj_ref: PosePath3D, align: str) -> 
     """A copy of ``traj_est`` aligned to ``traj_ref`` (same number of poses) with evo's Umeyama alignment:
     ``none``, ``se3`` (rotation + translation) or ``sim3`` (+ scale). Returns the copy and the scale."""
     if align not in ALIGNMENTS:
-        raise DataError(f"alignment must be one of {', '.join(ALIGNMENTS)}, got {align!r}")
+        raise ValueError(f"alignment must be one of {', '.join(ALIGNMENTS)}, got {align!r}")
     out = copy.deepcopy(traj_est)
     if align == "none":
         return out, 1.0
     if traj_est.num_poses != traj_ref.num_poses:
-        raise DataError(f"cannot align {traj_est.num_poses} poses to {traj_ref.num_poses}")
+        raise ValueError(f"cannot align {traj_est.num_poses} poses to {traj_ref.num_poses}")
     if traj_est.num_poses < 3:
         raise DataError("alignment needs at least 3 poses")
     try:
@@ -235,7 +238,7 @@ def _evaluate(traj_gt: PosePath3D, traj_est: PosePath3D, align: str,
     else:
         est_frames = np.asarray(est_frames, dtype=np.int64)
         if est_frames.shape != (traj_est.num_poses,):
-            raise DataError(f"{traj_est.num_poses} estimated poses but {est_frames.size} frame indices")
+            raise ValueError(f"{traj_est.num_poses} estimated poses but {est_frames.size} frame indices")
         if est_frames.size and (est_frames.min() < 0 or est_frames.max() >= gt.shape[0]):
             raise DataError(f"estimated frame indices must lie within 0..{gt.shape[0] - 1}")
         ref = PosePath3D(poses_se3=list(gt[est_frames]))

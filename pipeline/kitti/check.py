@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Callable, Optional, TypeVar
 
 from pipeline.errors import DataError
+from pipeline.fsutil import list_files
 from pipeline.kitti import calib as kcalib
 from pipeline.kitti import files as kfiles
 from pipeline.kitti import layouts
@@ -104,7 +105,7 @@ def _check_object(root: Path, rep: CheckReport) -> None:
                     rep.problems.append((str(f.label_2), "label file missing"))
     det_dir = root / "rgb_detections"
     if det_dir.is_dir():
-        for det in sorted(det_dir.glob("*.txt")):
+        for det in list_files(det_dir, "*.txt"):
             dets = rep.attempt(lambda det=det: kfiles.read_rgb_detections(det))
             if dets is not None:
                 rep.counts[f"2D detections in {det.name}"] = len(dets)
@@ -172,13 +173,13 @@ def _check_odometry(root: Path, rep: CheckReport) -> None:
         for cam in (2, 3):
             d = sq.image_dir(cam)
             if d.is_dir():
-                pngs = sorted(d.glob("*.png"))
+                pngs = list_files(d, "*.png")
                 if len(pngs) != n:
                     rep.problems.append((str(d), f"{len(pngs)} images, expected {n}"))
                 if pngs:
                     rep.attempt(lambda p=pngs[0]: _png(p, 8, (1, 3, 4)))
         if sq.velodyne_dir.is_dir():
-            for b in sorted(sq.velodyne_dir.glob("*.bin")):
+            for b in list_files(sq.velodyne_dir, "*.bin"):
                 rep.attempt(lambda b=b: _velodyne_size(b))
     poses = lay.pose_files()
     rep.counts["pose files"] = len(poses)

@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.errors import DataError
 from pipeline.kitti.calib import Calib
 
 
 def _check_points(pts: np.ndarray, name: str) -> np.ndarray:
     pts = np.asarray(pts)
     if pts.ndim != 2 or pts.shape[1] < 3:
-        raise DataError(f"{name} must be (N, >=3), got {pts.shape}")
+        raise ValueError(f"{name} must be (N, >=3), got {pts.shape}")
     return pts
 
 

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Literal, Optional
 
 from pipeline.errors import DataError
+from pipeline.fsutil import is_listed, list_files
 from pipeline.kitti.files import read_id_list
 
 PathLike = os.PathLike | str
@@ -77,7 +78,7 @@ class ObjectLayout:
         """Frame ids that have a calib file in the split's subset folder."""
         calib = self.subset_dir(split) / "calib"
         _require_dir(calib, "calib")
-        return sorted(p.stem for p in calib.glob("*.txt"))
+        return [p.stem for p in list_files(calib, "*.txt")]
 
     def frame(self, split: str, frame_id: str) -> ObjectFrame:
         d = self.subset_dir(split)
@@ -150,7 +151,7 @@ class DepthCompletionLayout:
 
     def drives(self, split: str) -> list[Path]:
         d = _require_dir(self.root / split, split)
-        return sorted(p for p in d.iterdir() if (p / "proj_depth").is_dir())
+        return sorted(p for p in d.iterdir() if is_listed(p) and (p / "proj_depth").is_dir())
 
     def _find_raw(self, drive: Path, rel: str) -> Optional[Path]:
         date = drive.name[:10]
@@ -180,7 +181,7 @@ class DepthCompletionLayout:
             calib = self._find_calib(drive)
             if not sparse_dir.is_dir():
                 continue
-            for sp in sorted(sparse_dir.glob("*.png")):
+            for sp in list_files(sparse_dir, "*.png"):
                 if rgb_dir is None:
                     raise DataError(f"no RGB folder {self.camera}/data for drive {drive.name} "
                                     f"(looked in the drive folder and in {self.root / 'raw'})", drive)
@@ -196,7 +197,7 @@ class DepthCompletionLayout:
         base = _require_dir(self.root / "val_selection_cropped", "val_selection_cropped")
         sparse_dir = _require_dir(base / "velodyne_raw", "velodyne_raw")
         out = []
-        for sp in sorted(sparse_dir.glob("*.png")):
+        for sp in list_files(sparse_dir, "*.png"):
             if "_velodyne_raw_" not in sp.name:
                 continue
             gt = base / "groundtruth_depth" / sp.name.replace("_velodyne_raw_", "_groundtruth_depth_")
@@ -231,7 +232,7 @@ class OdometrySequence:
 
     def frame_count(self, cam: int = 2) -> int:
         d = self.image_dir(cam)
-        return len(list(d.glob("*.png"))) if d.is_dir() else 0
+        return len(list_files(d, "*.png")) if d.is_dir() else 0
 
 
 class OdometryLayout:
@@ -245,11 +246,11 @@ class OdometryLayout:
 
     def sequences(self) -> list[str]:
         d = self.root / "sequences"
-        return sorted(p.name for p in d.iterdir() if p.is_dir()) if d.is_dir() else []
+        return sorted(p.name for p in d.iterdir() if p.is_dir() and is_listed(p)) if d.is_dir() else []
 
     def pose_files(self) -> list[Path]:
         d = self.root / "poses"
-        return sorted(d.glob("*.txt")) if d.is_dir() else []
+        return list_files(d, "*.txt") if d.is_dir() else []
 
     def sequence(self, seq: str) -> OdometrySequence:
         """The sequence ``seq`` (e.g. ``00``); its folder and ``calib.txt`` must exist."""

@@ -8,22 +8,17 @@ work, ``--workers N`` and ``--shard i/N``.
 from __future__ import annotations
 
 import argparse
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
 
 from pipeline.kitti.layouts import LayoutKind, find_layout
 from pipeline.stages import add_frame_args
+from pipeline.synth.presets import embedded_root
 
 DEFAULT_OUT = Path("results")
 EMBEDDED = "embedded"
-
-
-def embedded_root(preset: str = "default", seed: int = 0) -> Path:
-    """Folder of the embedded synthetic world (``$DENSELIDAR_DATA_DIR`` or ``data/synth``)."""
-    base = Path(os.environ.get("DENSELIDAR_DATA_DIR", "data/synth"))
-    return base / f"{preset}-seed{seed}"
+__all__ = ["DEFAULT_OUT", "EMBEDDED", "DataSource", "add_run_args", "embedded_root", "resolve_data"]
 
 
 def add_run_args(parser: argparse.ArgumentParser, per_frame: bool = True) -> None:

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from pipeline.errors import DataError
+from pipeline.report import markdown_table
 
 
 def register(groups) -> None:
@@ -47,11 +48,8 @@ def comparison_table(summaries: list[tuple[str, dict]], only: str | None = None)
     """Markdown table: rows are dotted keys present in any run, columns the runs."""
     flat = [(name, flatten(s)) for name, s in summaries]
     keys = sorted({k for _, f in flat for k in f if only is None or only in k})
-    lines = ["| value | " + " | ".join(n for n, _ in flat) + " |", "|---" * (len(flat) + 1) + "|"]
-    for k in keys:
-        cells = [f"{f[k]:.4g}" if k in f else "-" for _, f in flat]
-        lines.append(f"| {k} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    rows = [[k, *(f"{f[k]:.4g}" if k in f else "-" for _, f in flat)] for k in keys]
+    return markdown_table(["value", *(n for n, _ in flat)], rows)
 
 
 def run(args: argparse.Namespace) -> int:

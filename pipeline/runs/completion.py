@@ -17,9 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from dataclasses import dataclass
-from functools import partial
 from pathlib import Path
 from typing import Optional
 
@@ -29,9 +27,9 @@ from pipeline.config import ExperimentConfig, load_config
 from pipeline.errors import DataError
 from pipeline.fsutil import write_text_atomic
 from pipeline.runs.common import DataSource, add_run_args, resolve_data
+from pipeline.stages import positive_int
 
 METHODS = ("pseudo", "dense", "dense_pp")
-DEFAULT_WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "completion_default.pt"
 PAPER_VAL = {  # paper Table 3, DenseLiDAR on KITTI val (mm); for the side-by-side in summary.md
     "rmse_mm": 795.97, "rmse_gt_plus_mm": 1335.20, "rmse_edge_mm": 2171.76}
 
@@ -48,7 +46,7 @@ def register(groups) -> None:
     add_run_args(r)
     r.add_argument("--split", default="val", help="split of the depth-completion tree (default val)")
     r.add_argument("--weights", type=Path, default=None, help="checkpoint (default: the shipped weights)")
-    r.add_argument("--max-frames", type=int, default=None, help="only the first N frames (quick looks)")
+    r.add_argument("--max-frames", type=positive_int, default=None, help="only the first N frames (quick looks)")
     r.add_argument("--export-clouds", action="store_true", help="write each frame's cloud (dense / dense_pp) as .ply")
     r.set_defaults(func=run_predict)
 
@@ -65,6 +63,7 @@ def data_for(args: argparse.Namespace, cfg: ExperimentConfig) -> DataSource:
 # ----------------------------------------------------------------------------------------- training
 def run_train(args: argparse.Namespace) -> int:
     from pipeline.completion.train import train_completion
+    from pipeline.config.completion import COMPLETION_STAGE_KEYS
     from pipeline.kitti.layouts import DepthCompletionLayout
     from pipeline.stages import Stage, run_stage, setup_run_log
 
@@ -75,13 +74,15 @@ def run_train(args: argparse.Namespace) -> int:
     name = args.name or cfg.name
     out = args.out / "completion" / "train" / name
     log_path = setup_run_log(out)
-    stage = Stage("train-completion", out, cfg.completion, inputs=[src.root / "train"], extra={"seed": seed})
+    # only the settings that shape the weights (and epochs): another device or PP setting reuses the run
+    stage = Stage("train-completion", out, cfg.completion, COMPLETION_STAGE_KEYS, inputs=[src.root / "train"],
+                  extra={"seed": seed})
 
     def work(out_dir: Path) -> dict:
         res = train_completion(frames, cfg.completion, out_dir, seed=seed, data_label=src.label,
                                progress=lambda m: print(m, flush=True))
         return {"weights": str(res.weights), "final_loss": res.final_loss, "parameters": res.parameters,
-                "seconds": res.seconds, "frames": len(frames), "data": src.label}
+                "seconds": res.seconds, "frames": len(frames), "data": src.label, "train_hash": res.train_hash}
 
     from pipeline.stages import is_finished
     from pipeline.torchutil import dist_env
@@ -96,12 +97,6 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------------------------------- prediction
-
-def _completer(weights: str, device: str):
-    from pipeline.completion.infer import cached_completer
-
-    return cached_completer(weights, device)
-
 
 def score_frame(gt: np.ndarray, rectified: np.ndarray, pseudo: np.ndarray, pseudo_gt_m: np.ndarray,
                 preds: dict[str, np.ndarray], seconds: dict[str, float]) -> dict[str, dict[str, float]]:
@@ -129,7 +124,7 @@ def score_frame(gt: np.ndarray, rectified: np.ndarray, pseudo: np.ndarray, pseud
 
 @dataclass(frozen=True)
 class PredictJob:
-    """What a worker needs to predict one frame (picklable)."""
+    """What a worker needs to predict one frame (picklable); frames are ``(relative GT path, DepthFrame)``."""
 
     weights: str
     device: str
@@ -139,42 +134,64 @@ class PredictJob:
     pp_mode: str
     pp_threshold_m: float
 
+    def settings(self) -> dict:
+        """What changes the bytes of the predictions (the weights' hash and the data root are kept apart; the
+        clouds are outputs of their own: a frame without them is redone when they are asked for)."""
+        return {"device": self.device, "pp": [self.pp_mode, self.pp_threshold_m]}
 
-def pp_threshold(mode: str, threshold_m: float):
-    return {"dynamic": "dynamic", "global": threshold_m, "none": None}[mode]
+    def key(self, item) -> str:
+        return item[0]
+
+    def inputs(self, item) -> list[Path]:
+        frame = item[1]
+        files = [frame.rgb, frame.sparse] + ([frame.groundtruth] if frame.groundtruth is not None else [])
+        return files + (list(frame.calib) if self.export_clouds and frame.calib else [])
+
+    def outputs(self, item) -> list[Path]:
+        root, rel = Path(self.pred_root), item[0]
+        files = [root / "dense" / rel, root / "dense_pp" / rel]
+        if self.export_clouds:
+            files += [root / "clouds" / k / Path(rel).with_suffix(".ply") for k in ("dense", "dense_pp")]
+        return files
+
+    def __call__(self, item) -> dict:
+        return predict_frame(self, item)
 
 
 def predict_frame(job: PredictJob, item: tuple[str, object]) -> dict:
-    """Predict, write and score one frame; the per-frame JSON written last marks it done."""
-    from pipeline.completion.dataset import load_frame, prepare_inputs
-    from pipeline.completion.postprocess import postprocess
+    """Predict, write and score one frame; returns its metrics (kept in the frame's stage record)."""
+    from pipeline.completion.dataset import load_frame
+    from pipeline.completion.postprocess import pp_threshold
     from pipeline.completion.rectify import rectify
     from pipeline.kitti.files import write_depth_png
+    from pipeline.runs.depth_maps import completer
 
     rel, frame = item
-    comp = _completer(job.weights, job.device)
+    comp = completer(job.weights, job.device)
     rgb, sparse, gt = load_frame(frame)
     if gt is None:
         raise DataError("frame has no ground truth to score", frame.sparse)
-    t0 = time.perf_counter()
-    inputs = prepare_inputs(rgb, sparse, gt, rectification=comp.rectification,
-                            rectify_threshold_m=comp.rectify_threshold_m)
-    t_prep = time.perf_counter() - t0
-    dense, t_net = comp.predict(inputs)
-    t1 = time.perf_counter()
-    dense_pp = postprocess(dense, inputs.pseudo, pp_threshold(job.pp_mode, job.pp_threshold_m))
-    t_pp = time.perf_counter() - t1
+    res = comp(rgb, sparse, gt, pp_threshold=pp_threshold(job.pp_mode, job.pp_threshold_m))
+    inputs = res.inputs
     rect_for_gtp = inputs.sparse_in if comp.rectification else rectify(sparse, inputs.pseudo, comp.rectify_threshold_m)
-    seconds = {"pseudo": t_prep, "dense": t_prep + t_net, "dense_pp": t_prep + t_net + t_pp}
+    t_prep, t_net = res.seconds_prepare, res.seconds
+    seconds = {"pseudo": t_prep, "dense": t_prep + t_net, "dense_pp": t_prep + t_net + res.seconds_pp}
     metrics = score_frame(gt, rect_for_gtp, inputs.pseudo, inputs.pseudo_gt,
-                          {"pseudo": inputs.pseudo, "dense": dense, "dense_pp": dense_pp}, seconds)
+                          {"pseudo": inputs.pseudo, "dense": res.dense, "dense_pp": res.dense_pp}, seconds)
     root = Path(job.pred_root)
-    write_depth_png(root / "dense" / rel, dense)
-    write_depth_png(root / "dense_pp" / rel, dense_pp)
+    write_depth_png(root / "dense" / rel, res.dense)
+    write_depth_png(root / "dense_pp" / rel, res.dense_pp)
     if job.export_clouds:
-        _export_clouds(root, rel, frame, dense, dense_pp)
-    write_text_atomic(root / "frames" / (rel.replace("/", "__") + ".json"), json.dumps(metrics))
+        _export_clouds(root, rel, frame, res.dense, res.dense_pp)
     return metrics
+
+
+def prediction_stage(job: PredictJob, data_root: Path):
+    """The per-frame stage of a split's predictions (``<out>/completion/<split>/pred``)."""
+    from pipeline.stages import FrameStage
+
+    return FrameStage("completion-predictions", Path(job.pred_root), data_root, weights=[Path(job.weights)],
+                      settings=job.settings())
 
 
 def _export_clouds(root: Path, rel: str, frame, dense: np.ndarray, dense_pp: np.ndarray) -> None:
@@ -217,15 +234,14 @@ def summarise(per_frame: list[dict], methods=METHODS) -> dict[str, dict[str, flo
 
 
 def markdown_table(summary: dict, data_label: str, paper: Optional[dict] = None) -> str:
+    """summary.md of ``run completion``: one row per method (means over frames), the paper's row below."""
+    from pipeline.report import markdown_table as table
+
     cols = ("rmse_mm", "mae_mm", "irmse_per_km", "imae_per_km", "rmse_gt_plus_mm", "rmse_edge_mm", "density", "fps")
-    lines = [f"Data: {data_label}", "",
-             "| method | " + " | ".join(cols) + " |", "|---" * (len(cols) + 1) + "|"]
-    for m, vals in summary.items():
-        cells = [f"{vals[c]:.4g}" if c in vals else "-" for c in cols]
-        lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    rows = [[m, *(f"{vals[c]:.4g}" if c in vals else "-" for c in cols)] for m, vals in summary.items()]
     if paper:
-        lines.append("| paper: DenseLiDAR, KITTI val (Table 3) | " + " | ".join(
-            f"{paper[c]:.2f}" if c in paper else "-" for c in cols) + " |")
+        rows.append(["paper: DenseLiDAR, KITTI val (Table 3)", *(f"{paper[c]:.2f}" if c in paper else "-" for c in cols)])
+    lines = [f"Data: {data_label}", "", table(["method", *cols], rows)]
     if "dense_pp" in summary and "gt_kept_pct" in summary["dense_pp"]:
         lines += ["", f"dense_pp is scored on the pixels it keeps: {summary['dense_pp']['gt_kept_pct']:.2f}% of the GT "
                   "pixels (no hole filling)."]
@@ -233,17 +249,16 @@ def markdown_table(summary: dict, data_label: str, paper: Optional[dict] = None)
 
 
 def write_figures(out: Path, item: tuple[str, object], job: PredictJob) -> None:
-    from pipeline.completion.dataset import load_frame, prepare_inputs
-    from pipeline.completion.postprocess import postprocess
+    from pipeline.completion.dataset import load_frame
+    from pipeline.completion.postprocess import pp_threshold
+    from pipeline.runs.depth_maps import completer
     from pipeline.viz import save_depth_panels
 
     rel, frame = item
-    comp = _completer(job.weights, job.device)
     rgb, sparse, gt = load_frame(frame)
-    inputs = prepare_inputs(rgb, sparse, gt, rectification=comp.rectification,
-                            rectify_threshold_m=comp.rectify_threshold_m)
-    dense, _ = comp.predict(inputs)
-    pp = postprocess(dense, inputs.pseudo, pp_threshold(job.pp_mode, job.pp_threshold_m))
+    res = completer(job.weights, job.device)(rgb, sparse, gt, pp_threshold=pp_threshold(job.pp_mode,
+                                                                                       job.pp_threshold_m))
+    inputs, dense, pp = res.inputs, res.dense, res.dense_pp
     err = np.where(gt > 0, dense - gt, np.nan)
     save_depth_panels(out / "figures" / "depth_maps.png", [
         ("RGB", rgb, "rgb"), ("sparse LiDAR", sparse, "depth"), ("pseudo depth (IP-Basic)", inputs.pseudo, "depth"),
@@ -261,37 +276,24 @@ def write_figures(out: Path, item: tuple[str, object], job: PredictJob) -> None:
 
 
 def run_predict(args: argparse.Namespace) -> int:
-    from pipeline.stages import map_frames, setup_run_log
+    from pipeline.runs.depth_maps import completion_weights
+    from pipeline.stages import setup_run_log
 
     cfg = experiment_config(args)
     src = data_for(args, cfg)
-    weights = args.weights or (Path(cfg.completion.weights) if cfg.completion.weights else DEFAULT_WEIGHTS)
-    if not Path(weights).is_file():
-        raise DataError("weights not found (train with `pipeline train completion` or pass --weights)", weights)
+    weights = completion_weights(cfg.completion, args.weights)
     out = args.out / "completion" / args.split
     setup_run_log(out)
     items = frame_items(src.root, args.split)[: args.max_frames]
     job = PredictJob(str(weights), cfg.completion.device, str(out / "pred"), str(src.root), args.export_clouds,
                      cfg.completion.pp_mode, cfg.completion.pp_threshold_m)
-    stamp = out / "pred" / "weights.json"
-    ident = {"weights": str(Path(weights).resolve()), "mtime_ns": Path(weights).stat().st_mtime_ns,
-             "pp": [job.pp_mode, job.pp_threshold_m]}
-    if stamp.is_file() and json.loads(stamp.read_text()) != ident:
-        import shutil
-
-        shutil.rmtree(out / "pred")  # other weights or PP settings: the cached frames are stale
-    write_text_atomic(stamp, json.dumps(ident))
-
-    def frame_json(it) -> Path:
-        return out / "pred" / "frames" / (it[0].replace("/", "__") + ".json")
-
-    map_frames(partial(predict_frame, job), items, workers=args.workers, shard=args.shard,
-               done=lambda it: frame_json(it).is_file(), desc=f"completion {args.split}")
-    missing = [it for it in items if not frame_json(it).is_file()]
-    if missing:
-        print(f"shard {args.shard} done; {len(missing)} frames of other shards still to predict")
+    res = prediction_stage(job, src.root).run(job, items, key=job.key, inputs=job.inputs, outputs=job.outputs,
+                                              workers=args.workers, shard=args.shard,
+                                              desc=f"completion {args.split}")
+    if not res.complete:
+        print(f"shard {args.shard} done; {res.missing} frames of other shards still to predict")
         return 0
-    per_frame = [json.loads(frame_json(it).read_text()) for it in items]
+    per_frame = [res.records[job.key(it)] for it in items]
     summary = {"data": src.label, "split": args.split, "frames": len(items), "weights": str(weights),
                "methods": summarise(per_frame)}
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")

@@ -25,8 +25,11 @@ import numpy as np
 
 from pipeline.errors import DataError
 from pipeline.fsutil import write_text_atomic
+from pipeline.report import markdown_table
 from pipeline.runs.common import add_run_args
-from pipeline.runs.completion import DEFAULT_WEIGHTS, data_for, experiment_config, frame_items
+from pipeline.runs.completion import PredictJob, data_for, experiment_config, frame_items, prediction_stage
+from pipeline.runs.depth_maps import completion_weights
+from pipeline.stages import positive_int
 
 PAPER_TABLE2 = {"sparse": (3.99, 509, 2545, 2.12), "rectified": (3.54, 256, 644, 0.87),
                 "GT": (14.43, 388, 938, 2.33), "GT+": (15.80, 372, 923, 2.21)}
@@ -51,9 +54,10 @@ def register(groups) -> None:
         p = groups["run"].add_parser(name, help=help_text, description=help_text)
         add_run_args(p, per_frame=False)
         p.add_argument("--split", default="val", help="split (default val)")
-        p.add_argument("--max-frames", type=int, default=None, help="only the first N frames")
+        p.add_argument("--max-frames", type=positive_int, default=None, help="only the first N frames")
         if name in ("sparsity", "postprocess-sweep"):
-            p.add_argument("--weights", type=Path, default=None, help="checkpoint (default: the shipped weights)")
+            p.add_argument("--weights", type=Path, default=None,
+                           help="checkpoint (default: completion.weights, else the shipped weights)")
         p.set_defaults(func=fn)
 
 
@@ -62,12 +66,6 @@ def _write(out: Path, summary: dict, md: str) -> None:
     write_text_atomic(out / "summary.md", md)
     print(md)
     print(f"summary: {out / 'summary.json'}")
-
-
-def _table(header: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
-    return "\n".join(lines)
 
 
 # ----------------------------------------------------------------------------------------- Table 2
@@ -105,9 +103,9 @@ def run_rectification_quality(args: argparse.Namespace) -> int:
     summary = {"data": src.label, "split": args.split, "frames": len(rows),
                "rectify_threshold_m": cfg.completion.rectify_threshold_m,
                "maps": {m: {k: float(np.nanmean([r[m][k] for r in rows])) for k in keys} for m in rows[0]}}
-    table = _table(["map", "density %", "MAE mm", "RMSE mm", "KITTI outliers %", "paper (KITTI 2015)"],
-                   [[m, *(f"{v[k]:.2f}" for k in keys), " / ".join(str(x) for x in PAPER_TABLE2[m])]
-                    for m, v in summary["maps"].items()])
+    table = markdown_table(["map", "density %", "MAE mm", "RMSE mm", "KITTI outliers %", "paper (KITTI 2015)"],
+                           [[m, *(f"{v[k]:.2f}" for k in keys), " / ".join(str(x) for x in PAPER_TABLE2[m])]
+                            for m, v in summary["maps"].items()])
     md = (f"# Rectification quality (paper Table 2)\n\nData: {src.label}; reference: the dense truth; "
           f"threshold {cfg.completion.rectify_threshold_m} m.\nThe paper's column is its KITTI 2015 result "
           "(density / MAE / RMSE / outliers), not this data's.\n\n" + table + "\n")
@@ -140,13 +138,16 @@ def run_postprocess_sweep(args: argparse.Namespace) -> int:
 
     cfg = experiment_config(args)
     src = data_for(args, cfg)
-    pred_root = args.out / "completion" / args.split / "pred" / "dense"
+    weights = completion_weights(cfg.completion, args.weights)
     items = frame_items(src.root, args.split)[: args.max_frames]
+    # the predictions of `pipeline run completion` for these weights and this tree: reused, or made now
+    job = PredictJob(str(weights), cfg.completion.device, str(args.out / "completion" / args.split / "pred"),
+                     str(src.root), False, cfg.completion.pp_mode, cfg.completion.pp_threshold_m)
+    prediction_stage(job, src.root).run(job, items, key=job.key, inputs=job.inputs, outputs=job.outputs,
+                                        desc=f"completion {args.split}")
     acc = {name: [0, 0, 0.0] for name, _ in SWEEP}
     for rel, f in items:
-        p = pred_root / rel
-        if not p.is_file():
-            raise DataError("no prediction: run `pipeline run completion` with the same --out first", p)
+        p = Path(job.pred_root) / "dense" / rel
         _, sparse, gt = load_frame(f)
         for name, (kept, base, sse) in postprocess_sweep_frame(read_depth_png(p), pseudo_depth(sparse), gt).items():
             acc[name][0] += kept
@@ -154,11 +155,12 @@ def run_postprocess_sweep(args: argparse.Namespace) -> int:
             acc[name][2] += sse
     res = {name: {"kept_gt_pct": 100.0 * k / max(b, 1), "rmse_mm": 1e3 * float(np.sqrt(s / max(k, 1)))}
            for name, (k, b, s) in acc.items()}
-    summary = {"data": src.label, "split": args.split, "frames": len(items), "thresholds": res,
+    summary = {"data": src.label, "split": args.split, "frames": len(items), "weights": str(weights),
+               "thresholds": res,
                "note": "RMSE over all kept GT pixels of the split (pooled), predictions of pipeline run completion"}
-    table = _table(["threshold", "kept GT points %", "RMSE mm", "paper (KITTI): kept % / RMSE mm"],
-                   [[n, f"{v['kept_gt_pct']:.2f}", f"{v['rmse_mm']:.1f}", f"{PAPER_PP[n][0]} / {PAPER_PP[n][1]}"]
-                    for n, v in res.items()])
+    table = markdown_table(["threshold", "kept GT points %", "RMSE mm", "paper (KITTI): kept % / RMSE mm"],
+                           [[n, f"{v['kept_gt_pct']:.2f}", f"{v['rmse_mm']:.1f}",
+                             f"{PAPER_PP[n][0]} / {PAPER_PP[n][1]}"] for n, v in res.items()])
     md = (f"# Post-processing sweep (paper Table 5)\n\nData: {src.label}. The paper's column is its KITTI result.\n"
           "RMSE is pooled over all kept GT pixels of the split (`pipeline run completion` averages per frame).\n\n"
           + table + "\n")
@@ -176,7 +178,7 @@ def run_sparsity(args: argparse.Namespace) -> int:
 
     cfg = experiment_config(args)
     src = data_for(args, cfg)
-    weights = args.weights or DEFAULT_WEIGHTS
+    weights = completion_weights(cfg.completion, args.weights)
     comp = Completer.from_checkpoint(weights, device=cfg.completion.device)
     items = frame_items(src.root, args.split)[: args.max_frames]
     res: dict[int, dict[str, list[float]]] = {n: {"dense": [], "pseudo": []} for n in (64, 32, 16)}
@@ -194,9 +196,10 @@ def run_sparsity(args: argparse.Namespace) -> int:
             res[lines]["pseudo"].append(depth_errors(inputs.pseudo, gt).rmse_m * 1e3)
     summary = {"data": src.label, "split": args.split, "frames": len(items), "weights": str(weights),
                "rmse_mm": {str(n): {k: float(np.mean(v)) for k, v in r.items()} for n, r in res.items()}}
-    table = _table(["lines", "DenseLiDAR RMSE mm", "pseudo depth RMSE mm", "paper (KITTI): DenseLiDAR / baseline"],
-                   [[str(n), f"{v['dense']:.1f}", f"{v['pseudo']:.1f}", f"{PAPER_SPARSITY[n][0]} / {PAPER_SPARSITY[n][1]}"]
-                    for n, v in ((int(k), v) for k, v in summary["rmse_mm"].items())])
+    table = markdown_table(
+        ["lines", "DenseLiDAR RMSE mm", "pseudo depth RMSE mm", "paper (KITTI): DenseLiDAR / baseline"],
+        [[str(n), f"{v['dense']:.1f}", f"{v['pseudo']:.1f}", f"{PAPER_SPARSITY[n][0]} / {PAPER_SPARSITY[n][1]}"]
+         for n, v in ((int(k), v) for k, v in summary["rmse_mm"].items())])
     md = (f"# Sparsity (paper Table 4)\n\nData: {src.label}; the model trained on 64 lines, fed 32 and 16 lines "
           "made by range-view subsampling. The paper's column is its KITTI result.\n\n" + table + "\n")
     _write(args.out / "completion" / "sparsity", summary, md)
@@ -205,17 +208,19 @@ def run_sparsity(args: argparse.Namespace) -> int:
 
 # ----------------------------------------------------------------------------------------- Table 3
 def _train_variant(frames, ccfg, seed: int, label: str, name: str, out: Path) -> dict:
+    """Train one ablation variant into ``out`` (its last.pt is resumed only under the same training settings)."""
     from pipeline.completion.train import train_completion
 
     res = train_completion(frames, ccfg, out, seed=seed, data_label=label,
                            progress=lambda msg: print(f"[{name}] {msg}", flush=True))
-    return {"weights": str(res.weights), "final_loss": res.final_loss}
+    return {"weights": str(res.weights), "final_loss": res.final_loss, "train_hash": res.train_hash}
 
 
 def run_ablation(args: argparse.Namespace) -> int:
     from pipeline.completion.dataset import load_frame
     from pipeline.completion.infer import Completer
     from pipeline.completion.rectify import gt_plus, rectify
+    from pipeline.config.completion import COMPLETION_STAGE_KEYS
     from pipeline.eval.depth import depth_errors, rmse_edge, rmse_gt_plus
     from pipeline.kitti.layouts import DepthCompletionLayout
     from pipeline.stages import Stage, run_stage
@@ -229,7 +234,9 @@ def run_ablation(args: argparse.Namespace) -> int:
     for name, switches in ABLATION:
         ccfg = replace(cfg.completion, **switches)
         out = base / name.lstrip("+")
-        stage = Stage(f"ablation {name}", out, ccfg, inputs=[src.root / "train"], extra={"seed": cfg.run.seed})
+        # the training rule of `train completion`: only the settings that shape the weights (and epochs) count
+        stage = Stage(f"ablation {name}", out, ccfg, COMPLETION_STAGE_KEYS, inputs=[src.root / "train"],
+                      extra={"seed": cfg.run.seed})
         run_stage(stage, partial(_train_variant, train_frames, ccfg, cfg.run.seed, src.label, name))
         comp = Completer.from_checkpoint(out / "model.pt", device=cfg.completion.device)
         rows = []
@@ -244,9 +251,9 @@ def run_ablation(args: argparse.Namespace) -> int:
     summary = {"data": src.label, "split": args.split, "frames": len(items), "budget": {
         "epochs": cfg.completion.epochs, "width": cfg.completion.width, "train_frames": len(train_frames)},
         "variants": results}
-    table = _table(["variant", "RMSE mm", "RMSE_GT+ mm", "RMSE_Edge mm", "paper (KITTI val)"],
-                   [[n, f"{v['rmse_mm']:.1f}", f"{v['rmse_gt_plus_mm']:.1f}", f"{v['rmse_edge_mm']:.1f}",
-                     " / ".join(str(x) for x in PAPER_ABLATION[n])] for n, v in results.items()])
+    table = markdown_table(["variant", "RMSE mm", "RMSE_GT+ mm", "RMSE_Edge mm", "paper (KITTI val)"],
+                           [[n, f"{v['rmse_mm']:.1f}", f"{v['rmse_gt_plus_mm']:.1f}", f"{v['rmse_edge_mm']:.1f}",
+                             " / ".join(str(x) for x in PAPER_ABLATION[n])] for n, v in results.items()])
     md = (f"# Ablation (paper Table 3)\n\nData: {src.label}; every variant trained with the same budget "
           f"({cfg.completion.epochs} epochs, width {cfg.completion.width}). The paper's column is its KITTI val "
           "result.\n\n" + table + "\n")

@@ -15,14 +15,17 @@ The paper's section VI-B as commands, on a KITTI object tree (default: the embed
 Inputs: ``sparse`` is the LiDAR scan; ``dense`` and ``dense_pp`` are DenseLiDAR's depth without / with
 post-processing, ``pseudo`` the IP-Basic pseudo depth, all for image_2, computed from the scan's sparse depth
 and the left image by :class:`pipeline.completion.infer.Completer` (``completion.weights``, default the shipped
-``pipeline/weights/completion_default.pt``). Depth maps are cached per frame as KITTI depth PNGs in
-``<out>/detection/depth/<kind>/<id>.png`` (a frame is done when its PNGs exist; other completion weights or
-post-processing settings discard the cache). Depth inputs take their points with ``detection.dense_policy``
+``pipeline/weights/completion_default.pt``). Depth maps are made by :mod:`pipeline.runs.depth_maps` and cached
+per frame as KITTI depth PNGs in ``<out>/detection/depth/<group>/<kind>/<id>.png`` (``pseudo/pseudo``,
+``completion/dense``, ``completion/dense_pp``). Depth inputs take their points with ``detection.dense_policy``
 (default the paper's: the scan's points first, filled up to N with depth-map points).
 
-Stages: frustum shards (``<out>/detection/frustums/<split>/<input>/``) and training runs are cached stages with
-manifests; depth maps are per-frame work that honours ``--workers`` and ``--shard i/N`` (with a shard, only that
-shard's depth maps are computed and the command stops there: rerun without ``--shard`` to finish).
+Stages: depth maps and frustums (``<out>/detection/frustums/<split>/<input>/``, one ``.npz`` per frame, then one
+shard) are per-frame stages (:class:`pipeline.stages.FrameStage`): another tree, re-rendered files, other
+weights or settings, or another code version never reuse them, and a killed run resumes. Training runs are
+cached stages with manifests. ``run detection`` honours ``--workers`` and ``--shard i/N`` for the depth maps
+(with a shard, only that shard's maps are computed and the command stops there: rerun without ``--shard`` to
+finish); ``train detection`` takes ``--workers``.
 
 Detection files: rows naming a frame that is neither listed in ``ImageSets/<split>.txt`` nor on disk are an error;
 rows for listed frames whose files are absent are skipped (the split is scored on the frames present).
@@ -34,10 +37,7 @@ import argparse
 import hashlib
 import json
 import logging
-import math
-import shutil
 from dataclasses import asdict, dataclass
-from functools import partial
 from pathlib import Path
 from typing import Callable, Optional, Sequence
 
@@ -49,31 +49,15 @@ from pipeline.errors import DataError
 from pipeline.fsutil import write_text_atomic
 from pipeline.kitti.layouts import ObjectFrame, ObjectLayout
 from pipeline.runs.common import DataSource, add_run_args, resolve_data
+from pipeline.runs.depth_maps import NETWORK_KINDS, DepthItem, DepthMaps, completion_weights, ensure_depth_maps
+from pipeline.runs.detection_figures import write_figures
+from pipeline.runs.detection_report import CLASSES, DetectionSummary, ap_block, markdown_summary
 from pipeline.stages import Shard
 
 log = logging.getLogger("pipeline")
 
 WEIGHTS_ROOT = Path(__file__).resolve().parents[1] / "weights"
 DEFAULT_WEIGHTS_DIR = WEIGHTS_ROOT / "detection"
-DEFAULT_COMPLETION_WEIGHTS = WEIGHTS_ROOT / "completion_default.pt"
-DEPTH_KINDS = ("pseudo", "dense", "dense_pp")
-NETWORK_KINDS = ("dense", "dense_pp")
-CLASSES = ("Car", "Pedestrian", "Cyclist")
-DIFFS = ("Eas.", "Mod.", "Har.")
-INPUT_LABELS = {"sparse": "Sparse LiDAR", "dense": "DenseLiDAR (w/o PP)", "dense_pp": "DenseLiDAR (w PP)",
-                "pseudo": "Pseudo depth (IP-Basic)"}
-PAPER_TABLE5 = {
-    # The paper's Table 5: F-PointNet AP_3D (R40, %) on KITTI val; (easy, moderate, hard) per class.
-    "Sparse LiDAR": {"Car": (83.83, 71.17, 63.28), "Pedestrian": (64.93, 55.61, 49.14),
-                     "Cyclist": (76.20, 56.91, 53.07)},
-    "DeepLiDAR": {"Car": (78.99, 62.13, 53.93), "Pedestrian": (63.98, 54.05, 46.73), "Cyclist": (62.42, 44.72, 41.53)},
-    "DCU": {"Car": (78.43, 61.43, 51.39), "Pedestrian": (59.95, 50.74, 43.15), "Cyclist": (62.84, 43.39, 41.18)},
-    "DenseLiDAR (w/o PP)": {"Car": (84.47, 68.92, 61.21), "Pedestrian": (67.22, 56.50, 48.92),
-                            "Cyclist": (79.95, 55.75, 51.43)},
-    "DenseLiDAR (w PP)": {"Car": (85.52, 72.33, 64.39), "Pedestrian": (69.88, 60.88, 52.36),
-                          "Cyclist": (83.70, 60.16, 56.02)},
-}
-PAPER_ROW = {"sparse": "Sparse LiDAR", "dense": "DenseLiDAR (w/o PP)", "dense_pp": "DenseLiDAR (w PP)"}
 
 
 # ----------------------------------------------------------------------------------------- CLI
@@ -82,7 +66,9 @@ def register(groups) -> None:
         "detection", help="train F-PointNet v1 on frustums of one input (sparse, dense, dense_pp, pseudo)",
         description="Train F-PointNet v1 on frustums of the train split's ground-truth boxes for one input; "
         "writes <out>/detection/weights/<input>.pt.")
-    add_run_args(t)
+    add_run_args(t, per_frame=False)  # training is not per-frame work: no --shard
+    t.add_argument("--workers", type=int, default=1,
+                   help="worker processes for the depth maps and frustums it needs first (default 1)")
     t.add_argument("--input", required=True, choices=DETECTION_INPUTS, help="point source of the frustums")
     t.add_argument("--export-pickle", action="store_true",
                    help="also write the training frustums in F-PointNet's own pickle layout")
@@ -136,120 +122,72 @@ def input_source(name: str, cfg: DetectionConfig) -> tuple[str, str]:
 
 
 # ----------------------------------------------------------------------------------------- depth maps
-@dataclass(frozen=True)
-class DepthJob:
-    """Per-frame depth maps for the detection inputs (picklable for worker processes)."""
-
-    root: str
-    kinds: tuple[str, ...]
-    weights: Optional[str]
-    device: str
-    pp_mode: str
-    pp_threshold_m: float
-
-    def path(self, kind: str, frame_id: str) -> Path:
-        return Path(self.root) / kind / f"{frame_id}.png"
-
-    def done(self, frame: ObjectFrame) -> bool:
-        return all(self.path(k, frame.frame_id).is_file() for k in self.kinds)
-
-
-
-def _completer(weights: str, device: str):
-    from pipeline.completion.infer import cached_completer
-
-    return cached_completer(weights, device)
-
-
-def depth_frame(job: DepthJob, frame: ObjectFrame) -> None:
-    """Sparse depth of the scan in image_2, then pseudo / dense / dense_pp maps [m] as KITTI depth PNGs."""
-    from pipeline.kitti.calib import read_object_calib
-    from pipeline.kitti.files import read_image, read_velodyne, write_depth_png
-    from pipeline.kitti.geometry import sparse_depth_from_scan
-
-    calib = read_object_calib(frame.calib)
-    rgb = read_image(frame.image_2)
-    sparse = sparse_depth_from_scan(read_velodyne(frame.velodyne), calib, rgb.shape[:2], cam=2)
-    if any(k in NETWORK_KINDS for k in job.kinds):
-        from pipeline.runs.completion import pp_threshold
-
-        res = _completer(job.weights, job.device)(rgb, sparse, pp_threshold=pp_threshold(job.pp_mode,
-                                                                                         job.pp_threshold_m))
-        maps = {"pseudo": res.inputs.pseudo, "dense": res.dense, "dense_pp": res.dense_pp}
-    else:
-        from pipeline.completion.pseudo_depth import pseudo_depth
-
-        maps = {"pseudo": pseudo_depth(sparse)}
-    for k in job.kinds:
-        write_depth_png(job.path(k, frame.frame_id), maps[k])
-
-
-def completion_weights(cfg: ExperimentConfig) -> Path:
-    """The completion checkpoint for the dense inputs; DataError when it is absent."""
-    p = Path(cfg.completion.weights) if cfg.completion.weights else DEFAULT_COMPLETION_WEIGHTS
-    if not p.is_file():
-        raise DataError("completion weights not found (train with `pipeline train completion` and set "
-                        "completion.weights, or use --inputs sparse)", p)
-    return p
-
-
-def depth_identity(kind: str, cfg: ExperimentConfig, data_root: Path) -> dict:
-    """What the cached depth maps of ``kind`` depend on: the data tree, the completion weights, the PP settings."""
-    ident: dict = {"kind": kind, "data": str(Path(data_root).resolve())}
-    if kind == "pseudo":
-        return ident
-    w = completion_weights(cfg)
-    st = w.stat()
-    ident.update(weights=str(w.resolve()), size=st.st_size, mtime_ns=st.st_mtime_ns)
-    if kind == "dense_pp":
-        ident["pp"] = [cfg.completion.pp_mode, cfg.completion.pp_threshold_m]
-    return ident
+def depth_items(frames: Sequence[ObjectFrame]) -> list[DepthItem]:
+    """The camera-2 depth-map items of object frames (keyed by frame id)."""
+    return [DepthItem(f.frame_id, str(f.image_2), str(f.velodyne), str(f.calib), "object") for f in frames]
 
 
 def ensure_depth(frames: Sequence[ObjectFrame], kinds: Sequence[str], cfg: ExperimentConfig, out: Path,
-                 data_root: Path, workers: int = 1, shard: Shard = Shard(), desc: str = "depth") -> DepthJob:
-    """Compute the depth maps of ``kinds`` for ``frames`` (of the tree ``data_root``) not cached yet (this shard's).
-
-    The cache of a kind is discarded when its identity (:func:`depth_identity`) changed: another data tree, other
-    completion weights or post-processing settings.
-    """
-    from pipeline.stages import map_frames
-
-    if any(k in NETWORK_KINDS for k in kinds):
-        kinds = (*kinds, *NETWORK_KINDS)  # one network pass gives both: keep both
-    kinds = tuple(k for k in DEPTH_KINDS if k in kinds)
-    root = out / "detection" / "depth"
-    for k in kinds:
-        stamp = root / k / "identity.json"
-        ident = depth_identity(k, cfg, data_root)
-        if stamp.is_file() and json.loads(stamp.read_text()) != ident:
-            log.info("depth %s: other data or completion settings, cached maps discarded", k)
-            shutil.rmtree(root / k)
-        write_text_atomic(stamp, json.dumps(ident, sort_keys=True) + "\n")
-    needs_net = any(k in NETWORK_KINDS for k in kinds)
-    job = DepthJob(str(root), kinds, str(completion_weights(cfg)) if needs_net else None, cfg.completion.device,
-                   cfg.completion.pp_mode, cfg.completion.pp_threshold_m)
-    if kinds:
-        map_frames(partial(depth_frame, job), list(frames), workers=workers, shard=shard, done=job.done,
-                   desc=f"{desc} ({', '.join(kinds)})")
-    return job
+                 data_root: Path, workers: int = 1, shard: Shard = Shard(), desc: str = "depth") -> DepthMaps:
+    """The depth maps of ``kinds`` for ``frames`` of the tree ``data_root``, cached in ``<out>/detection/depth``
+    (:mod:`pipeline.runs.depth_maps`; only this shard's frames are computed)."""
+    return ensure_depth_maps(depth_items(frames), kinds, out / "detection" / "depth", data_root, cfg.completion,
+                             workers=workers, shard=shard, desc=desc)
 
 
 # ----------------------------------------------------------------------------------------- frustums
 @dataclass(frozen=True)
 class FrustumJob:
-    """Per-frame frustum extraction for one input (picklable)."""
+    """Per-frame frustum extraction for one input (picklable); one ``.npz`` per frame in ``frames_dir``."""
 
     source: str
     policy: str
     n_points: int
-    depth_root: Optional[str]
+    depth_dir: Optional[str]
     labelled: bool
     jitter: float
     augment: int
     min_height: float
     min_points: int
     seed: int
+    frames_dir: str = ""
+    detections_file: Optional[str] = None
+
+    def settings(self) -> dict:
+        """What changes the bytes of a frame's frustums (paths excluded: the files' fingerprints count)."""
+        return {k: v for k, v in asdict(self).items() if k not in ("depth_dir", "frames_dir", "detections_file")}
+
+    def key(self, item) -> str:
+        return item[0].frame_id
+
+    def depth_path(self, frame: ObjectFrame) -> Path:
+        return Path(self.depth_dir) / f"{frame.frame_id}.png"
+
+    def inputs(self, item) -> list[Path]:
+        frame = item[0]
+        files = [frame.calib, frame.image_2]
+        if self.source == "sparse" or self.policy == "sparse_fill":
+            files.append(frame.velodyne)
+        if self.source != "sparse":
+            files.append(self.depth_path(frame))
+        if self.labelled and frame.label_2 is not None:
+            files.append(frame.label_2)
+        if self.detections_file is not None:
+            files.append(Path(self.detections_file))
+        return files
+
+    def output(self, frame: ObjectFrame) -> Path:
+        return Path(self.frames_dir) / f"{frame.frame_id}.npz"
+
+    def outputs(self, item) -> list[Path]:
+        return [self.output(item[0])]
+
+    def __call__(self, item) -> int:
+        from detection.export import write_shard
+
+        fs = frustum_frame(self, item)
+        write_shard(self.output(item[0]), fs)
+        return len(fs)
 
 
 def frustum_frame(job: FrustumJob, item: tuple[ObjectFrame, object]):
@@ -263,10 +201,10 @@ def frustum_frame(job: FrustumJob, item: tuple[ObjectFrame, object]):
     info = read_png_info(frame.image_2)
     depth = None
     if job.source != "sparse":
-        depth = read_depth_png(Path(job.depth_root) / job.source / f"{frame.frame_id}.png")
+        depth = read_depth_png(job.depth_path(frame))
         if depth.shape != (info.height, info.width):
             raise DataError(f"depth map is {depth.shape[1]}x{depth.shape[0]} but image_2 is "
-                            f"{info.width}x{info.height}", Path(job.depth_root) / job.source)
+                            f"{info.width}x{info.height}", job.depth_path(frame))
     scan = read_velodyne(frame.velodyne) if job.source == "sparse" or job.policy == "sparse_fill" else None
     fp = FramePoints.build(calib, (info.height, info.width), scan, depth)
     fid = int(frame.frame_id)
@@ -284,43 +222,43 @@ def frustum_frame(job: FrustumJob, item: tuple[ObjectFrame, object]):
 def frustum_stage(split: str, name: str, frames: Sequence[ObjectFrame], cfg: ExperimentConfig, out: Path,
                   data_root: Path, *, n_points: int, detections=None, detections_path: Optional[Path] = None,
                   workers: int = 1, export_pickle: bool = False):
-    """The frustum shard of ``split`` for input ``name`` (cached stage); returns the FrustumSet.
+    """The frustums of ``split`` for input ``name``: a per-frame stage (one ``.npz`` per frame), then one shard
+    ``<split>_<source>.npz`` of them all; returns the FrustumSet.
 
     Without ``detections`` the frustums come from the ground-truth boxes (training frustums, jittered).
     """
     from detection.export import read_shard, shard_path, write_fpointnet_pickle, write_shard
     from detection.frustum import FrustumSet
-    from pipeline.stages import Stage, map_frames, run_stage
+    from pipeline.fsutil import fsync_dir
+    from pipeline.stages import FrameStage
 
     dc = cfg.detection
     source, policy = input_source(name, dc)
     labelled = detections is None
     stage_dir = out / "detection" / "frustums" / split / name
-    depth_root = out / "detection" / "depth"
-    job = FrustumJob(source, policy, int(n_points), str(depth_root) if source != "sparse" else None, labelled,
-                     dc.jitter, dc.augment_per_box, dc.min_box_height_px, dc.min_points, dc.seed)
-    inputs = [frames[0].label_2.parent] if labelled and frames and frames[0].label_2 else []
-    if detections_path is not None:
-        inputs.append(detections_path)
-    # the identity of the depth maps counts, not the folder they lie in
-    extra = {"job": {**asdict(job), "depth_root": None}, "frames": [f.frame_id for f in frames],
-             "data": str(Path(data_root).resolve()),
-             "depth": None if source == "sparse" else depth_identity(source, cfg, data_root)}
-    stage = Stage(f"frustums-{split}-{name}", stage_dir, None, inputs=inputs, extra=extra)
+    depth_dir = None if source == "sparse" else DepthMaps(out / "detection" / "depth", False, {}).folder(source)
+    job = FrustumJob(source, policy, int(n_points), None if depth_dir is None else str(depth_dir), labelled,
+                     dc.jitter, dc.augment_per_box, dc.min_box_height_px, dc.min_points, dc.seed,
+                     frames_dir=str(stage_dir / "frames"),
+                     detections_file=None if detections_path is None else str(detections_path))
+    stage = FrameStage(f"frustums-{split}-{name}", stage_dir, data_root, settings=job.settings())
+    if labelled:
+        items = [(f, None) for f in frames]
+    else:
+        items = [(f, detections.select(detections.frame_ids == int(f.frame_id))) for f in frames]
+    res = stage.run(job, items, key=job.key, inputs=job.inputs, outputs=job.outputs, workers=workers,
+                    desc=f"frustums {split} {name}")
+    if not res.complete:  # pragma: no cover - every frame runs here (no shard)
+        raise DataError(f"{res.missing} frames have no frustums", stage_dir)
     shard_file = shard_path(stage_dir, split, source, policy)
-
-    def work(d: Path) -> dict:
-        if labelled:
-            items = [(f, None) for f in frames]
-        else:
-            items = [(f, detections.select(detections.frame_ids == int(f.frame_id))) for f in frames]
-        res = map_frames(partial(frustum_frame, job), items, workers=workers, desc=f"frustums {split} {name}")
-        sets = [fs for _, fs in res]
+    listed = stage_dir / "shard_frames.json"
+    ids = json.dumps([f.frame_id for f in frames])
+    if res.computed or not shard_file.is_file() or not listed.is_file() or listed.read_text() != ids:
+        sets = [read_shard(job.output(f)) for f in frames]
         fs = FrustumSet.concat(sets) if sets else FrustumSet.empty(n_points, labelled, source, policy)
         write_shard(shard_file, fs)
-        return {"frustums": len(fs), "shard": shard_file.name}
-
-    run_stage(stage, work)
+        write_text_atomic(listed, ids)
+        fsync_dir(stage_dir)
     fs = read_shard(shard_file)
     if export_pickle:
         pk = shard_file.with_suffix(".pickle")
@@ -355,24 +293,6 @@ class TrainedDetector:
     frames: int
 
 
-def _drop_stale_resume(ckpt: Path, tcfg) -> None:
-    """Remove ``last.pt`` when it was trained with other settings (``epochs`` may differ: that resumes)."""
-    from detection.train import read_checkpoint
-
-    if not ckpt.is_file():
-        return
-    try:
-        old = dict(read_checkpoint(ckpt)["meta"].get("train_config", {}))
-    except DataError:
-        old = {}
-    new = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(tcfg).items()}
-    old.pop("epochs", None)
-    new.pop("epochs", None)
-    if old != new:
-        log.info("training state %s has other settings: starting afresh", ckpt)
-        ckpt.unlink()
-
-
 def train_input(name: str, cfg: ExperimentConfig, src: DataSource, out: Path, *, workers: int = 1,
                 export_pickle: bool = False, progress: Optional[Callable[[str], None]] = None) -> TrainedDetector:
     """Train the detector of input ``name`` on the train split (cached); weights in ``<out>/detection/weights``."""
@@ -403,27 +323,26 @@ def train_input(name: str, cfg: ExperimentConfig, src: DataSource, out: Path, *,
                   extra={"input": name, "source": source, "policy": policy, "weights": str(weights)})
 
     def work(d: Path) -> dict:
-        _drop_stale_resume(d / "last.pt", tcfg)
-        res = train(fs, tcfg, d, log=progress)
+        res = train(fs, tcfg, d, log=progress)  # resumes last.pt only if made with these settings and frustums
         extra = {"input": name, "source": source, "policy": policy, "data": src.label, "frustums": len(fs),
                  "frames": len(frames)}
         if source in NETWORK_KINDS:  # which completion model made the training depth maps
-            w = completion_weights(cfg)
+            w = completion_weights(cfg.completion)
             extra["completion_weights"] = {"path": str(w), "sha256": hashlib.sha256(w.read_bytes()).hexdigest()}
         if dist_env().is_main:  # under torchrun, rank 0 exports the weights
-            save_checkpoint(weights, res.model, None, tcfg.epochs - 1, tcfg, res.history, extra)
+            save_checkpoint(weights, res.model, None, tcfg.epochs - 1, tcfg, res.history, extra, data=res.data)
         last = res.history[-1] if res.history else {}
         return {"weights": str(weights), "final_loss": last.get("total"), "epochs": tcfg.epochs,
                 "frustums": len(fs), "frames": len(frames), "data": src.label}
 
     m = run_stage(stage, work)
     if not weights.is_file() and dist_env().is_main:  # stage complete, exported weights removed: export again
-        from detection.train import load_model
+        from detection.train import frustum_digest, load_model
 
         model, meta = load_model(train_dir / "last.pt")
         save_checkpoint(weights, model, None, int(meta["epoch"]), tcfg, list(meta.get("history", [])),
                         {"input": name, "source": source, "policy": policy, "data": src.label,
-                         "frustums": len(fs), "frames": len(frames)})
+                         "frustums": len(fs), "frames": len(frames)}, data=frustum_digest(fs))
     r = m.get("results", {})
     return TrainedDetector(name, weights, r.get("final_loss"), len(fs), len(frames))
 
@@ -481,108 +400,6 @@ def load_detector(name: str, weights_dir: Path, cfg: DetectionConfig, device: st
     return model, meta, path
 
 
-# ----------------------------------------------------------------------------------------- scoring and reports
-def _finite(v: float) -> Optional[float]:
-    return float(v) if v is not None and math.isfinite(float(v)) else None
-
-
-def ap_block(result) -> dict:
-    """{class: {"3d": [e, m, h], "bev": [..], "2d": [..]}} of a DetectionResult, R40, percent.
-
-    None where the difficulty has no valid ground truth (the devkit would print 0 there, which reads as a
-    detector that found nothing) or the value is not finite.
-    """
-    table = result.ap(40)
-    return {c: {k: [_finite(x) if int(n) > 0 else None for x, n in zip(table[c][k], result.num_gt[c])]
-                for k in ("3d", "bev", "2d")} for c in CLASSES}
-
-
-def _cell(v: Optional[float]) -> str:
-    return "n/a" if v is None else f"{v:.2f}"
-
-
-def markdown_summary(summary: dict, data_label: str, synthetic: bool, weights_notes: dict[str, str]) -> str:
-    """summary.md: the paper's Table 5 layout for these inputs, the paper's KITTI rows beside, BEV / 2D below."""
-    split = summary["split"]
-    head = "| Input | " + " | ".join(f"{c} {d}" for c in CLASSES for d in DIFFS) + " | frustums |"
-    sep = "|---" * (2 + 3 * len(CLASSES)) + "|"
-    lines = [f"# F-PointNet 3D detection, {split} split: sparse LiDAR vs DenseLiDAR depth", "",
-             f"Data: {data_label} ({summary['frames']} frames)."]
-    if synthetic:
-        lines.append("These are results on SYNTHETIC data: they are not KITTI results and do not compare "
-                     "with the paper's numbers as such.")
-    else:
-        lines.append("Results on the given KITTI-layout data; the detector weights are listed below "
-                     "(weights trained on the synthetic world make these numbers synthetic-to-real transfer).")
-    lines += ["", "## AP_3D (R40, %) — the paper's Table 5 layout (IoU 0.7 Car, 0.5 Pedestrian / Cyclist)", "",
-              head[:-len(" frustums |")] + " paper's KITTI Mod. Car / Ped / Cyc | frustums |",
-              sep + "---|"]
-    for name, block in summary["inputs"].items():
-        cells = [_cell(v) for c in CLASSES for v in block[c]["3d"]]
-        paper = PAPER_TABLE5.get(PAPER_ROW.get(name, ""), None)
-        beside = " / ".join(f"{paper[c][1]:.2f}" for c in CLASSES) if paper else "-"
-        lines.append(f"| {INPUT_LABELS[name]} (`{name}`) | " + " | ".join(cells) + f" | {beside} | "
-                     f"{summary['frustums'][name]} |")
-    lines += ["", "## The paper's KITTI numbers (Table 5: F-PointNet AP_3D R40 on KITTI val, %)", "",
-              head[:-len(" frustums |")], sep[:-4]]
-    for row, vals in PAPER_TABLE5.items():
-        lines.append(f"| paper, KITTI: {row} | " + " | ".join(f"{v:.2f}" for c in CLASSES for v in vals[c]) + " |")
-    for metric, title in (("bev", "AP_BEV"), ("2d", "AP_2D")):
-        lines += ["", f"## {title} (R40, %)", "", head[:-len(" frustums |")], sep[:-4]]
-        for name, block in summary["inputs"].items():
-            lines.append(f"| {INPUT_LABELS[name]} (`{name}`) | "
-                         + " | ".join(_cell(v) for c in CLASSES for v in block[c][metric]) + " |")
-    lines += ["", "n/a: no valid ground truth of that class and difficulty in these frames.", "", "## Detectors", ""]
-    for name, note in weights_notes.items():
-        lines.append(f"- `{name}`: {note}")
-    return "\n".join(lines) + "\n"
-
-
-def write_figures(fig_dir: Path, frames: Sequence[ObjectFrame], inputs: Sequence[str], results: dict,
-                  depth_root: Path, cfg: DetectionConfig) -> list[Path]:
-    """Bird's-eye views of the first frames with ground truth: each input's points, GT (green), predictions (red)."""
-    from detection.frustum import FramePoints
-    from pipeline.kitti.calib import read_object_calib
-    from pipeline.kitti.files import read_depth_png, read_labels, read_png_info, read_velodyne
-    from pipeline.kitti.geometry import box_corners, depth_map_to_rect
-    from pipeline.viz import save_bev_clouds
-
-    written: list[Path] = []
-    for frame in frames:
-        if len(written) >= cfg.figure_frames * len(inputs):
-            break
-        gt = read_labels(frame.label_2)
-        gt = gt.select(np.isin(gt.type, CLASSES))
-        if len(gt) == 0:
-            continue
-        calib = read_object_calib(frame.calib)
-        info = read_png_info(frame.image_2)
-        sparse = FramePoints.build(calib, (info.height, info.width), read_velodyne(frame.velodyne)).sparse_rect
-        gt_corners = box_corners(gt.dimensions, gt.location, gt.rotation_y)
-        for name in inputs:
-            pts = sparse[:, :3]
-            source, policy = input_source(name, cfg)
-            caption = "scan"
-            if source != "sparse":
-                dense = depth_map_to_rect(read_depth_png(depth_root / source / f"{frame.frame_id}.png"), calib.P[2])[0]
-                pts = np.concatenate([pts, dense]) if policy == "sparse_fill" else dense
-                caption = f"{source} depth" + (" + scan" if policy == "sparse_fill" else "")
-            det = results[name].get(int(frame.frame_id))
-            boxes = [(gt_corners, "lime")]
-            n_det = 0
-            if det is not None and len(det):
-                keep = det.select(det.score >= cfg.figure_min_score)
-                n_det = len(keep)
-                if n_det:
-                    boxes.append((box_corners(keep.dimensions, keep.location, keep.rotation_y), "red"))
-            path = fig_dir / f"bev_{frame.frame_id}_{name}.png"
-            save_bev_clouds(path, [(caption, pts)], boxes=boxes,
-                            title=f"frame {frame.frame_id}, input {name}\nGT green ({len(gt)}), predicted red "
-                            f"({n_det}, score >= {cfg.figure_min_score:g})")
-            written.append(path)
-    return written
-
-
 # ----------------------------------------------------------------------------------------- run
 @dataclass(frozen=True)
 class DetectionRunResult:
@@ -629,8 +446,8 @@ def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: s
         for name in inputs:
             models[name] = load_detector(name, wdir, dc, dc.device)
     kinds = [input_source(n, dc)[0] for n in inputs if n != "sparse"]
-    ensure_depth(frames, kinds, cfg, out, src.root, workers=workers, shard=shard, desc=f"depth {split}")
-    if not shard.is_whole:
+    maps = ensure_depth(frames, kinds, cfg, out, src.root, workers=workers, shard=shard, desc=f"depth {split}")
+    if not shard.is_whole or not maps.complete:
         return DetectionRunResult({}, None, False)
     if train_first:
         for name in inputs:
@@ -639,8 +456,8 @@ def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: s
 
     run_dir = out / "detection" / split
     ids = [f.frame_id for f in frames]
-    summary = {"data": src.label, "split": split, "recall_points": 40, "inputs": {}, "frames": len(frames),
-               "frustums": {}}
+    blocks: dict = {}
+    frustum_counts: dict[str, int] = {}
     results_by_input: dict = {}
     notes: dict[str, str] = {}
     for name in inputs:
@@ -659,17 +476,19 @@ def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: s
             write_labels(data_dir / f"{fid}.txt", per_frame[int(fid)])
         _, gts, det_frames = read_detection_frames(frames[0].label_2.parent, data_dir, ids)
         res = evaluate_detection(gts, det_frames, CLASSES)
-        summary["inputs"][name] = ap_block(res)
-        summary["frustums"][name] = len(fs)
+        blocks[name] = ap_block(res)
+        frustum_counts[name] = len(fs)
         results_by_input[name] = {int(fid): d for fid, d in zip(ids, det_frames)}
         extra = dict(meta.get("extra", {}))
         notes[name] = (f"{wpath} (width {model.width:g}, N {model.n_points}, M {model.n_object_points}, "
                        f"{int(meta.get('epoch', -1)) + 1} epochs, trained on {extra.get('data', 'unknown data')})")
         log.info("detection %s %s:\n%s", split, name, format_table(res, 40))
-    write_text_atomic(run_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
+    summary = DetectionSummary(src.label, split, len(frames), blocks, frustum_counts)
+    write_text_atomic(run_dir / "summary.json", json.dumps(summary.to_json(), indent=2) + "\n")
     write_text_atomic(run_dir / "summary.md", markdown_summary(summary, src.label, src.is_synthetic, notes))
-    write_figures(run_dir / "figures", frames, inputs, results_by_input, out / "detection" / "depth", dc)
-    return DetectionRunResult(summary, run_dir / "summary.json", True)
+    write_figures(run_dir / "figures", frames, {n: input_source(n, dc) for n in inputs}, results_by_input,
+                  maps, dc)
+    return DetectionRunResult(summary.to_json(), run_dir / "summary.json", True)
 
 
 def run_predict(args: argparse.Namespace) -> int:

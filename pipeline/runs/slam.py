@@ -2,13 +2,13 @@
 
 For ``--seq XX`` of an odometry tree (default: the embedded synthetic world), with ``O = <out>/slam/XX``:
 
-1. **Depth export**, one cached stage per depth source the modes need, frame by frame (``--workers``,
-   ``--shard``; a rerun resumes): ``sparse`` (the Velodyne scan projected into camera 2, nearest return per
-   pixel), ``pseudo`` (IP-Basic pseudo depth of the sparse map), ``dense`` (the DenseLiDAR unit,
-   ``--weights``), ``dense_pp`` (the dense map after post-processing against the pseudo depth, config
-   ``completion.pp_mode``). Each source becomes an RGB-D export ``O/rgbd/<source>/`` (:mod:`slam.sequence`:
-   16-bit depth PNGs, TUM lists, ORB-SLAM settings). ``--depth SOURCE=DIR`` takes a folder of depth PNGs
-   instead of computing that source.
+1. **Depth export**, per depth source the modes need, frame by frame (``--workers``, ``--shard``; a rerun
+   resumes), by :mod:`pipeline.runs.depth_maps` (the maps detection uses too, cached in ``O/depth/``):
+   ``sparse`` (the Velodyne scan projected into camera 2, nearest return per pixel), ``pseudo`` (IP-Basic
+   pseudo depth of the sparse map), ``dense`` (the DenseLiDAR unit, ``--weights``), ``dense_pp`` (the dense
+   map after post-processing against the pseudo depth, config ``completion.pp_mode``). Each source becomes an
+   RGB-D export ``O/rgbd/<source>/`` (a cached stage; :mod:`slam.sequence`: 16-bit depth PNGs, TUM lists,
+   ORB-SLAM settings). ``--depth SOURCE=DIR`` takes a folder of depth PNGs instead of computing that source.
 2. **Vocabulary**: ``--vocabulary FILE``, else config ``slam.vocabulary``, else ``$PYORBSLAM3_VOCAB``, else
    the project's own DBoW2 vocabulary, built once from the data's images and cached in ``<out>/cache/slam``
    (:mod:`slam.vocabulary`; nothing is downloaded).
@@ -32,10 +32,7 @@ import argparse
 import hashlib
 import json
 import logging
-import math
-import shutil
 from dataclasses import dataclass, replace
-from functools import partial
 from pathlib import Path
 from typing import Optional, Sequence
 
@@ -46,62 +43,23 @@ from pipeline.config.slam import SLAM_MODES, SlamConfig
 from pipeline.errors import DataError
 from pipeline.fsutil import write_text_atomic
 from pipeline.runs.common import DataSource, add_run_args, resolve_data
+from pipeline.runs.depth_maps import DEPTH_KINDS, NETWORK_KINDS, DepthItem, completion_weights, ensure_depth_maps
+from pipeline.runs.slam_figures import write_figures
+from pipeline.runs.slam_report import (
+    MODES,
+    ModeSpec,
+    RunRecord,
+    SlamSummary,
+    feed_note,
+    markdown_summary,
+    score_run,
+    summarise_mode,
+)
+from pipeline.stages import positive_int
 
 log = logging.getLogger("pipeline")
 
-DEFAULT_WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "completion_default.pt"
-DEPTH_SOURCES = ("sparse", "pseudo", "dense", "dense_pp")
-SOURCE_NEEDS = {"sparse": (), "pseudo": ("sparse",), "dense": ("sparse",), "dense_pp": ("sparse", "dense")}
-"""Which sources a computed source is made from."""
-
-
-@dataclass(frozen=True)
-class ModeSpec:
-    """One row of the table: ORB-SLAM's sensor mode, the depth source fed to RGB-D, the alignment used to
-    score it and the name of its row in the paper's Table 6 (None: not in the paper)."""
-
-    name: str
-    sensor: str
-    source: Optional[str]
-    align: str
-    paper_row: Optional[str]
-    label: str
-
-
-MODES: dict[str, ModeSpec] = {
-    "mono": ModeSpec("mono", "mono", None, "sim3", "Monocular", "Monocular"),
-    "stereo": ModeSpec("stereo", "stereo", None, "none", "Stereo", "Stereo"),
-    "rgbd_sparse": ModeSpec("rgbd_sparse", "rgbd", "sparse", "none", "+SparseD", "+SparseD"),
-    "rgbd_pseudo": ModeSpec("rgbd_pseudo", "rgbd", "pseudo", "none", None, "+PseudoD (IP-Basic)"),
-    "rgbd_dense": ModeSpec("rgbd_dense", "rgbd", "dense", "none", "+OursD(w/o PP)", "+OursD(w/o PP)"),
-    "rgbd_dense_pp": ModeSpec("rgbd_dense_pp", "rgbd", "dense_pp", "none", "+OursD(w PP)", "+OursD(w PP)"),
-}
-
-# The paper's Table 6: ORB-SLAM2 on real KITTI odometry 00-10, 25 runs each; (t_rel %, r_rel deg/100 m),
-# None = tracking failure ('-'), and the mean matched ORB points per frame (MP).
-_PAPER_ROWS = {
-    "Monocular": ("0.80/1.32 - - 0.49/0.37 0.70/0.25 0.88/0.90 1.10/0.42 0.89/0.23 3.06/1.41 - 1.01/9.16", 162),
-    "Stereo": ("0.71/0.25 1.48/0.21 0.80/0.26 0.80/0.20 0.47/0.15 0.39/0.16 0.47/0.15 0.49/0.28 1.03/0.30 "
-               "0.89/0.26 0.66/0.30", 318),
-    "+SparseD": ("- - - - - - - - - - -", 0),
-    "+DeepLiDARD": ("0.83/0.39 7.41/2.43 1.00/0.37 1.25/0.39 3.83/3.18 1.30/0.36 3.52/1.08 1.08/0.45 2.23/0.60 "
-                    "2.44/0.47 2.83/1.01", 359),
-    "+OursD(w/o PP)": ("0.81/0.38 45.70/9.24 1.03/0.39 1.24/0.37 1.17/1.29 0.51/0.32 0.57/0.39 0.46/0.38 "
-                       "1.33/0.48 0.94/0.35 0.89/0.53", 417),
-    "+OursD(w PP)": ("0.70/0.24 19.71/6.21 0.77/0.25 1.13/0.23 0.71/0.47 0.53/0.22 0.43/0.19 0.44/0.25 1.04/0.33 "
-                     "0.85/0.25 0.94/0.29", 402),
-}
-
-
-def paper_table6() -> dict[str, dict]:
-    """``{row: {"seqs": {"00": (t_rel, r_rel) | None, ..., "10": ...}, "mp": int}}`` (the paper's Table 6)."""
-    out = {}
-    for row, (cells, mp) in _PAPER_ROWS.items():
-        seqs = {}
-        for i, cell in enumerate(cells.split()):
-            seqs[f"{i:02d}"] = None if cell == "-" else tuple(float(x) for x in cell.split("/"))
-        out[row] = {"seqs": seqs, "mp": mp}
-    return out
+DEPTH_SOURCES = DEPTH_KINDS
 
 
 # ----------------------------------------------------------------------------------------- CLI
@@ -116,7 +74,7 @@ def register(groups) -> None:
     p.add_argument("--seq", required=True, help="odometry sequence, e.g. 00")
     p.add_argument("--modes", default=None, metavar="M1,M2",
                    help=f"comma-separated modes from {', '.join(SLAM_MODES)} (default: config slam.modes)")
-    p.add_argument("--runs", type=int, default=None, help="runs per mode (default: config slam.runs, 5)")
+    p.add_argument("--runs", type=positive_int, default=None, help="runs per mode (default: config slam.runs, 5)")
     p.add_argument("--weights", type=Path, default=None, metavar="FILE",
                    help="DenseLiDAR checkpoint (default: completion.weights, else the shipped weights)")
     p.add_argument("--vocabulary", type=Path, default=None, metavar="FILE",
@@ -127,7 +85,7 @@ def register(groups) -> None:
     p.add_argument("--depth", action="append", default=[], metavar="SOURCE=DIR",
                    help="take depth source SOURCE (sparse, pseudo, dense, dense_pp) from a folder of KITTI depth "
                    "PNGs NNNNNN.png instead of computing it (repeatable)")
-    p.add_argument("--max-frames", type=int, default=None, help="only the first N frames (quick looks)")
+    p.add_argument("--max-frames", type=positive_int, default=None, help="only the first N frames (quick looks)")
     p.set_defaults(func=run)
 
 
@@ -172,10 +130,9 @@ def run(args: argparse.Namespace) -> int:
     depth_dirs = parse_depth_dirs(args.depth)
     src = resolve_data(args.data or cfg.data.root, "odometry", cfg.data.synth_preset, cfg.data.synth_seed,
                        args.workers)
-    weights = args.weights or (Path(cfg.completion.weights) if cfg.completion.weights else DEFAULT_WEIGHTS)
     out = args.out / "slam" / args.seq
     setup_run_log(out)
-    report = run_slam(src, args.seq, cfg, out, weights=weights, depth_dirs=depth_dirs, workers=args.workers,
+    report = run_slam(src, args.seq, cfg, out, weights=args.weights, depth_dirs=depth_dirs, workers=args.workers,
                       shard=args.shard, cache_dir=args.out / "cache" / "slam")
     if report is None:
         print(f"shard {args.shard} done; frames of other shards are still to export before ORB-SLAM runs")
@@ -245,21 +202,10 @@ def sequence_inputs(root: Path, seq: str, max_frames: Optional[int] = None) -> S
     return SequenceInputs(seq, s.root, s.calib, s.poses, ids, times[:n], info.width, info.height, pf.poses)
 
 
-def needed_sources(modes: Sequence[str], given: dict[str, Path]) -> list[str]:
-    """Depth sources to compute or take, in dependency order (a given source needs nothing)."""
-    need: set[str] = set()
-
-    def add(source: str) -> None:
-        if source in need:
-            return
-        need.add(source)
-        if source not in given:
-            for dep in SOURCE_NEEDS[source]:
-                add(dep)
-
-    for m in modes:
-        if MODES[m].source is not None:
-            add(MODES[m].source)
+def needed_sources(modes: Sequence[str]) -> list[str]:
+    """The depth sources the modes feed to RGB-D, in :data:`DEPTH_SOURCES` order (each is made from the scan and,
+    for the network's, the image, or taken from a ``--depth`` folder)."""
+    need = {MODES[m].source for m in modes if MODES[m].source is not None}
     return [s for s in DEPTH_SOURCES if s in need]
 
 
@@ -272,68 +218,6 @@ def check_depth_folder(folder: Path, ids: np.ndarray, width: int, height: int) -
 
 
 # ----------------------------------------------------------------------------------------- depth stages
-@dataclass(frozen=True)
-class DepthJob:
-    """What a worker needs to write one frame of a depth source (picklable)."""
-
-    source: str
-    seq_dir: str
-    calib_path: str
-    out_dir: str
-    width: int
-    height: int
-    sparse_dir: Optional[str] = None
-    dense_dir: Optional[str] = None
-    weights: Optional[str] = None
-    device: str = "auto"
-    pp_mode: str = "dynamic"
-    pp_threshold_m: float = 1.0
-
-
-
-def _completer(weights: str, device: str):
-    from pipeline.completion.infer import cached_completer
-
-    return cached_completer(weights, device)
-
-
-def depth_frame(job: DepthJob, index: int) -> None:
-    """Compute and write ``<out_dir>/NNNNNN.png`` (metres x 256) of one frame for ``job.source``."""
-    from pipeline.kitti.files import read_depth_png, read_image, read_velodyne, write_depth_png
-
-    name = f"{int(index):06d}.png"
-    shape = (job.height, job.width)
-    if job.source == "sparse":
-        from pipeline.kitti.calib import read_odometry_calib
-        from pipeline.kitti.geometry import sparse_depth_from_scan
-
-        scan = read_velodyne(Path(job.seq_dir) / "velodyne" / f"{int(index):06d}.bin")
-        depth = sparse_depth_from_scan(scan, read_odometry_calib(job.calib_path), shape, cam=2)
-    else:
-        sparse = read_depth_png(Path(job.sparse_dir) / name)
-        if sparse.shape != shape:
-            raise DataError(f"sparse depth is {sparse.shape[1]}x{sparse.shape[0]}, the images are "
-                            f"{job.width}x{job.height}", Path(job.sparse_dir) / name)
-        if job.source == "pseudo":
-            from pipeline.completion.pseudo_depth import pseudo_depth
-
-            depth = pseudo_depth(sparse)
-        elif job.source == "dense":
-            comp = _completer(job.weights, job.device)
-            rgb = read_image(Path(job.seq_dir) / "image_2" / name)
-            depth = comp(rgb, sparse).dense
-        elif job.source == "dense_pp":
-            from pipeline.completion.postprocess import postprocess
-            from pipeline.completion.pseudo_depth import pseudo_depth
-            from pipeline.runs.completion import pp_threshold
-
-            dense = read_depth_png(Path(job.dense_dir) / name)
-            depth = postprocess(dense, pseudo_depth(sparse), pp_threshold(job.pp_mode, job.pp_threshold_m))
-        else:  # pragma: no cover - guarded by DEPTH_SOURCES
-            raise DataError(f"unknown depth source {job.source!r}")
-    write_depth_png(Path(job.out_dir) / name, depth)
-
-
 def _settings_overrides(cfg: SlamConfig, times_s: np.ndarray) -> dict:
     """ORB-SLAM settings fields of the config, plus the sequence's frame rate (an integer, as ORB-SLAM wants)."""
     period = float(np.median(np.diff(times_s)))
@@ -342,64 +226,45 @@ def _settings_overrides(cfg: SlamConfig, times_s: np.ndarray) -> dict:
     return {**cfg.settings_overrides(), "fps": max(1, int(round(1.0 / period)))}
 
 
-def _reset_if_changed(stage) -> None:
-    """Remove a stage's folder when it was made with another identity (its per-frame files are stale)."""
-    stamp = stage.out_dir / "identity.json"
-    ident = stage.identity()
-    if stamp.is_file():
-        try:
-            old = json.loads(stamp.read_text())
-        except json.JSONDecodeError:
-            old = None
-        if old != json.loads(json.dumps(ident, sort_keys=True, default=str)):
-            log.info("stage %s: inputs or settings changed, clearing %s", stage.name, stage.out_dir)
-            shutil.rmtree(stage.out_dir)
-    write_text_atomic(stamp, json.dumps(ident, sort_keys=True, default=str) + "\n")
+def depth_items(inp: SequenceInputs) -> list[DepthItem]:
+    """The camera-2 depth-map items of the sequence's frames (keyed ``NNNNNN``, as KITTI names them)."""
+    return [DepthItem(f"{i:06d}", str(inp.seq_dir / "image_2" / f"{i:06d}.png"),
+                      str(inp.seq_dir / "velodyne" / f"{i:06d}.bin"), str(inp.calib_path), "odometry")
+            for i in (int(j) for j in inp.frame_ids)]
 
 
 def export_source(source: str, inp: SequenceInputs, cfg: ExperimentConfig, root: Path,
-                  given: dict[str, Path], weights: Path, workers: int, shard) -> Optional[Path]:
-    """The RGB-D export ``root/<source>/`` of one depth source (cached stage); None while other shards remain."""
-    from pipeline.stages import Stage, is_finished, map_frames, run_stage
+                  given: dict[str, Path], weights: Optional[Path], workers: int, shard) -> Optional[Path]:
+    """The RGB-D export ``root/rgbd/<source>/`` of one depth source (cached stage); None while other shards remain.
+
+    A computed source's maps come from :mod:`pipeline.runs.depth_maps` (cached in ``root/depth/``); a given one
+    from its ``--depth`` folder.
+    """
+    from pipeline.stages import Stage, run_stage
     from slam.sequence import export_rgbd_sequence
 
-    out = root / source
-    depth_dir = out / "depth_2"
+    out = root / "rgbd" / source
     overrides = _settings_overrides(cfg.slam, inp.times_s)
     extra = {"source": source, "frames": inp.n_frames, "settings": overrides}
-    if source in given:
-        inputs = [given[source]]
-        extra["from"] = str(given[source].resolve())
-    else:
-        inputs = {"sparse": [inp.seq_dir / "velodyne", inp.calib_path],
-                  "pseudo": [root / "sparse" / "manifest.json"],
-                  "dense": [root / "sparse" / "manifest.json", inp.seq_dir / "image_2", weights],
-                  "dense_pp": [root / "sparse" / "manifest.json", root / "dense" / "manifest.json"]}[source]
-        if source == "dense_pp":
-            extra["pp"] = [cfg.completion.pp_mode, cfg.completion.pp_threshold_m]
-        if source == "dense":
-            extra["device"] = cfg.completion.device
-    stage = Stage(f"depth-{source}", out, inputs=inputs, extra=extra)
-    if is_finished(stage):
-        log.info("stage %s: up to date, skipped (%s)", stage.name, out)
-        return out
-    _reset_if_changed(stage)
     ids = [int(i) for i in inp.frame_ids]
-    if source not in given:
-        job = DepthJob(source, str(inp.seq_dir), str(inp.calib_path), str(depth_dir), inp.width, inp.height,
-                       sparse_dir=str(root / "sparse" / "depth_2"), dense_dir=str(root / "dense" / "depth_2"),
-                       weights=str(weights), device=cfg.completion.device, pp_mode=cfg.completion.pp_mode,
-                       pp_threshold_m=cfg.completion.pp_threshold_m)
-        map_frames(partial(depth_frame, job), ids, workers=workers, shard=shard,
-                   done=lambda i: (depth_dir / f"{i:06d}.png").is_file(), desc=f"depth {source}")
-        if any(not (depth_dir / f"{i:06d}.png").is_file() for i in ids):
+    if source in given:
+        depth_dir = given[source]
+        inputs = [depth_dir]
+        extra["from"] = str(depth_dir.resolve())
+    else:
+        maps = ensure_depth_maps(depth_items(inp), (source,), root / "depth", inp.seq_dir, cfg.completion,
+                                 weights=weights, workers=workers, shard=shard, desc=f"depth {source}")
+        if not maps.complete:
             return None
+        depth_dir = maps.folder(source)
+        inputs = [depth_dir.parent / "manifest.json"]  # rewritten whenever the maps are made anew
+    stage = Stage(f"rgbd-{source}", out, inputs=inputs, extra=extra)
 
     def work(out_dir: Path) -> dict:
-        seq = export_rgbd_sequence(inp.seq_dir, out_dir, given.get(source, depth_dir), frames=ids, **overrides)
+        seq = export_rgbd_sequence(inp.seq_dir, out_dir, depth_dir, frames=ids, **overrides)
         return {"frames": int(seq.frame_ids.shape[0]), "density": _mean_density(out_dir / "depth_2", ids)}
 
-    run_stage(stage, work, force=True)
+    run_stage(stage, work)
     return out
 
 
@@ -440,37 +305,8 @@ def vocabulary_for(cfg: SlamConfig, src: DataSource, root: Path, seq: str, cache
 
 
 # ----------------------------------------------------------------------------------------- runs
-def _finite(x) -> Optional[float]:
-    return float(x) if x is not None and np.isfinite(x) else None
-
-
-def score_run(run, k: int, spec: ModeSpec, traj_path: Path, gt_path: Path) -> dict:
-    """Per-run record: tracking figures, and t_rel / r_rel / APE for a run that did not fail."""
-    from pipeline.eval.odometry import evaluate_odometry_files
-
-    rec = {"run": k, **{key: run.summary()[key] for key in ("failed", "reason", "returncode", "frames",
-                                                             "tracked_frac", "trajectory_frames",
-                                                             "matched_points", "fps", "wall_s", "log")},
-           "t_rel_pct": None, "r_rel_deg_per_100m": None, "ape_rmse_m": None, "scale": None, "segments": 0,
-           "trajectory": None, "not_scored": None}
-    if run.failed:
-        return rec
-    rec["trajectory"] = str(traj_path)
-    try:
-        res, _, _ = evaluate_odometry_files(gt_path, traj_path, spec.align)
-    except DataError as e:
-        # tracked, but the trajectory cannot be scored (e.g. a Sim(3) alignment of a straight-line path)
-        rec["not_scored"] = e.message
-        return rec
-    rec.update(t_rel_pct=_finite(res.t_rel_pct), r_rel_deg_per_100m=_finite(res.r_rel_deg_per_100m),
-               ape_rmse_m=_finite(res.ape_rmse_m), scale=float(res.scale), segments=len(res.segments))
-    if not rec["segments"]:
-        rec["not_scored"] = "no segment of 100 m"
-    return rec
-
-
 def run_mode(spec: ModeSpec, inp: SequenceInputs, cfg: SlamConfig, seq_out: Path, settings: Path,
-             vocabulary: Path, export: Optional[Path]) -> list[dict]:
+             vocabulary: Path, export: Optional[Path]) -> list[RunRecord]:
     """``cfg.runs`` runs of one mode (a cached stage); returns the per-run records."""
     from pipeline.kitti.calib import read_odometry_calib
     from pipeline.stages import Stage, read_manifest, run_stage
@@ -500,140 +336,15 @@ def run_mode(spec: ModeSpec, inp: SequenceInputs, cfg: SlamConfig, seq_out: Path
                         max_lost_frac=cfg.max_lost_frac, timeout_s=cfg.timeout_s, pace=cfg.pace)
         records = [score_run(r, k, spec, out_dir / f"run_{k}.txt", inp.poses_path) for k, r in enumerate(runs)]
         for rec in records:
-            if rec["failed"]:
-                state = f"failed: {rec['reason']}"
-            elif rec["t_rel_pct"] is None:
-                state = f"not scored: {rec['not_scored']} (APE {_fmt(rec['ape_rmse_m'], 3)} m)"
-            else:
-                state = (f"t_rel {rec['t_rel_pct']:.2f} %, r_rel {rec['r_rel_deg_per_100m']:.2f} deg/100m, "
-                         f"APE {rec['ape_rmse_m']:.2f} m")
-            log.info("%s run %d: tracked %.1f%%, MP %.0f, %s", spec.name, rec["run"], 100 * rec["tracked_frac"],
-                     rec["matched_points"], state)
-        write_text_atomic(out_dir / "runs.json", json.dumps(records, indent=2) + "\n")
-        return {"runs": records}
+            log.info("%s run %d: tracked %.1f%%, MP %.0f, %s", spec.name, rec.run, 100 * rec.tracked_frac,
+                     rec.matched_points, rec.state())
+        as_json = [rec.to_json() for rec in records]
+        write_text_atomic(out_dir / "runs.json", json.dumps(as_json, indent=2) + "\n")
+        return {"runs": as_json}
 
     manifest = run_stage(stage, work)
-    return (manifest or read_manifest(out) or {}).get("results", {}).get("runs", [])
-
-
-def summarise_mode(records: Sequence[dict]) -> dict:
-    """A mode's entry of ``summary.json`` (see the module doc for what is averaged over which runs)."""
-    ok = [r for r in records if not r["failed"]]
-
-    def stat(key: str) -> dict:
-        vals = [r[key] for r in ok if r[key] is not None]
-        return {"mean": float(np.mean(vals)) if vals else None, "std": float(np.std(vals)) if vals else None}
-
-    fps = [r["fps"] for r in records if r["fps"] is not None]
-    return {"runs": len(records), "failures": len(records) - len(ok), "t_rel_pct": stat("t_rel_pct"),
-            "r_rel_deg_per_100m": stat("r_rel_deg_per_100m"),
-            "tracked_frac": float(np.mean([r["tracked_frac"] for r in records])) if records else None,
-            "matched_points": float(np.mean([r["matched_points"] for r in records])) if records else None,
-            "fps": float(np.mean(fps)) if fps else None}
-
-
-# ----------------------------------------------------------------------------------------- report
-def _fmt(x: Optional[float], digits: int = 2) -> str:
-    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
-
-
-def _cell(entry: dict, records: Sequence[dict] = ()) -> str:
-    """``t ± s / r ± s`` of a mode; '-' when every run failed; n/a (why) when no run could be scored."""
-    if entry["failures"] == entry["runs"]:
-        return "-"
-    t, r = entry["t_rel_pct"], entry["r_rel_deg_per_100m"]
-    if t["mean"] is None:
-        why = sorted({r["not_scored"] for r in records if not r["failed"] and r.get("not_scored")})
-        return f"n/a ({'; '.join(why) or 'not scored'})"
-    several = entry["runs"] - entry["failures"] > 1
-
-    def one(s: dict) -> str:
-        return f"{s['mean']:.2f}" + (f" ± {s['std']:.2f}" if several else "")
-
-    return f"{one(t)} / {one(r)}"
-
-
-def _paper_cell(row: Optional[str], seq: str, table: dict) -> str:
-    if row is None:
-        return "not in the paper"
-    if seq not in table[row]["seqs"]:
-        return "n/a"
-    v = table[row]["seqs"][seq]
-    return "-" if v is None else f"{v[0]:.2f}/{v[1]:.2f}"
-
-
-def feed_note(cfg: SlamConfig) -> str:
-    """How frames were fed to ORB-SLAM, in words (for the report)."""
-    if not cfg.pace:
-        return "Frames were fed as fast as ORB-SLAM tracked them (no pacing)."
-    if cfg.pace_factor == 1.0:
-        return "Frames were fed at the sequence's rate (real time), as ORB-SLAM's KITTI examples do."
-    return (f"Frames were fed at 1/{cfg.pace_factor:g} of the sequence's rate (slam.pace_factor "
-            f"{cfg.pace_factor:g}), giving ORB-SLAM's mapping threads {cfg.pace_factor:g}x the real-time budget.")
-
-
-def markdown_summary(summary: dict, is_synthetic: bool, records: Optional[dict] = None, feed: str = "") -> str:
-    """The paper's Table 6 layout for one sequence, the paper's KITTI numbers beside (labelled)."""
-    seq = summary["seq"]
-    paper = paper_table6()
-    in_paper = seq in paper["Stereo"]["seqs"]
-    lines = [f"# ORB-SLAM3 on odometry sequence {seq} (the paper's Table 6 layout)", ""]
-    lines.append(f"**Data: {summary['data']}.**")
-    if is_synthetic:
-        lines.append("These numbers come from the synthetic world, not from KITTI: they are not KITTI results "
-                     "and are not comparable with the paper's columns.")
-    lines += ["", "The columns marked *paper* are the paper's numbers on real KITTI "
-              f"{'sequence ' + seq if in_paper else 'sequences 00-10 (this sequence is not among them)'} "
-              "(ORB-SLAM2, 25 runs each; Table 6), printed beside for reference only.", ""]
-    head = ["t_rel (%) / r_rel (deg/100m)", f"{seq}: this run (mean ± std)", "failed runs", "tracked frames",
-            "MP", "FPS", f"paper: KITTI {seq}" if in_paper else "paper", "paper: MP"]
-    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for name, entry in summary["modes"].items():
-        spec = MODES[name]
-        mp = paper[spec.paper_row]["mp"] if spec.paper_row else "-"
-        tracked = "n/a" if entry["tracked_frac"] is None else f"{100 * entry['tracked_frac']:.1f}%"
-        cell = _cell(entry, (records or {}).get(name, ()))
-        lines.append(f"| {spec.label} | {cell} | {entry['failures']}/{entry['runs']} | {tracked} | "
-                     f"{_fmt(entry['matched_points'], 0)} | {_fmt(entry['fps'], 1)} | "
-                     f"{_paper_cell(spec.paper_row, seq, paper)} | {mp} |")
-    lines.append(f"| +DeepLiDARD | not run here | | | | | {_paper_cell('+DeepLiDARD', seq, paper)} | "
-                 f"{paper['+DeepLiDARD']['mp']} |")
-    lines += ["", "'-' denotes tracking failure (every run failed). A run fails when ORB-SLAM crashes, never "
-              "initialises or is lost for more than the configured share of frames (`slam.max_lost_frac`). "
-              "t_rel / r_rel: the KITTI odometry devkit's errors over segments of 100-800 m, mean (± std) over "
-              "the runs that did not fail; monocular after a Sim(3) alignment, the others without alignment. "
-              "Tracked frames, MP (mean tracked map points per frame) and FPS (1 / mean track time) are means "
-              "over every run. ORB-SLAM3 here, ORB-SLAM2 in the paper." + (" " + feed if feed else "")]
-    return "\n".join(lines) + "\n"
-
-
-def write_figures(fig_dir: Path, inp: SequenceInputs, summary: dict, records: dict[str, list[dict]]) -> list[Path]:
-    """Trajectories of every mode against the ground truth, and the per-length errors of each mode."""
-    from evo.core.trajectory import PosePath3D
-
-    from pipeline.eval.odometry import evaluate_odometry_files
-    from pipeline.eval.plots import plot_per_length_errors, plot_trajectories
-
-    written = []
-    trajs = [PosePath3D(poses_se3=list(inp.gt_cam0[: inp.n_frames]))]
-    labels = ["ground truth"]
-    for name, recs in records.items():
-        ok = [r for r in recs if not r["failed"] and r["trajectory"]]
-        if not ok:
-            continue
-        scored = [r for r in ok if r["t_rel_pct"] is not None]
-        rep = sorted(scored, key=lambda r: r["t_rel_pct"])[(len(scored) - 1) // 2] if scored else ok[0]
-        res, _, aligned = evaluate_odometry_files(inp.poses_path, rep["trajectory"], MODES[name].align)
-        trajs.append(aligned)
-        t = "" if rep["t_rel_pct"] is None else f", t_rel {rep['t_rel_pct']:.2f} %"
-        labels.append(f"{name} (run {rep['run']}{t}{', Sim(3)' if MODES[name].align == 'sim3' else ''})")
-        if rep["t_rel_pct"] is not None:
-            written.append(plot_per_length_errors(
-                res, fig_dir / f"per_length_{name}.png",
-                title=f"seq {summary['seq']} {name}, run {rep['run']}: t_rel {res.t_rel_pct:.2f} %, r_rel "
-                      f"{res.r_rel_deg_per_100m:.2f} deg/100m (align {res.align}) - {summary['data']}"))
-    written.append(plot_trajectories(trajs, labels, fig_dir / "trajectories.png"))
-    return written
+    runs = (manifest or read_manifest(out) or {}).get("results", {}).get("runs", [])
+    return [RunRecord.from_json(d) for d in runs]
 
 
 @dataclass(frozen=True)
@@ -647,7 +358,7 @@ class SlamReport:
     figures: tuple[Path, ...]
 
 
-def run_slam(src: DataSource, seq: str, cfg: ExperimentConfig, out: Path, weights: Path,
+def run_slam(src: DataSource, seq: str, cfg: ExperimentConfig, out: Path, weights: Optional[Path] = None,
              depth_dirs: Optional[dict[str, Path]] = None, workers: int = 1, shard=None,
              cache_dir: Optional[Path] = None) -> Optional[SlamReport]:
     """Depth export, vocabulary, runs, scoring and report for one sequence (see the module doc).
@@ -663,14 +374,14 @@ def run_slam(src: DataSource, seq: str, cfg: ExperimentConfig, out: Path, weight
     given = dict(depth_dirs or {})
     scfg = cfg.slam
     inp = sequence_inputs(src.root, seq, scfg.max_frames)
-    sources = needed_sources(scfg.modes, given)
+    sources = needed_sources(scfg.modes)
     if "stereo" in scfg.modes:
         check_frames(sequence_frames(inp.seq_dir, Mode.STEREO, frames=inp.frame_ids), inp.width, inp.height)
-    if "sparse" in sources and "sparse" not in given:
+    computed = [s for s in sources if s not in given]
+    if computed:
         _require_frames(inp.seq_dir / "velodyne", inp.frame_ids, ".bin", "velodyne scans")
-    if "dense" in sources and "dense" not in given and not Path(weights).is_file():
-        raise DataError("completion weights not found (train with `pipeline train completion`, or pass --weights, "
-                        "or --depth dense=DIR)", weights)
+    if any(s in NETWORK_KINDS for s in computed):
+        weights = completion_weights(cfg.completion, weights)  # DataError naming the file when it is absent
     for name, folder in given.items():
         if name in sources:
             check_depth_folder(folder, inp.frame_ids, inp.width, inp.height)
@@ -684,7 +395,7 @@ def run_slam(src: DataSource, seq: str, cfg: ExperimentConfig, out: Path, weight
     out.mkdir(parents=True, exist_ok=True)
     exports: dict[str, Path] = {}
     for source in sources:
-        e = export_source(source, inp, cfg, out / "rgbd", given, Path(weights), workers, shard)
+        e = export_source(source, inp, cfg, out, given, weights, workers, shard)
         if e is None:
             return None
         exports[source] = e
@@ -702,18 +413,19 @@ def run_slam(src: DataSource, seq: str, cfg: ExperimentConfig, out: Path, weight
             write_settings(settings, s)  # rewritten only when it changes: the mode stages fingerprint it
     vocabulary = vocabulary_for(scfg, src, src.root, seq, cache_dir or out / "cache")
 
-    records: dict[str, list[dict]] = {}
+    records: dict[str, list[RunRecord]] = {}
     for name in scfg.modes:
         spec = MODES[name]
         records[name] = run_mode(spec, inp, scfg, out, settings, vocabulary,
                                  exports.get(spec.source) if spec.source else None)
-    summary = {"seq": seq, "data": src.label, "modes": {m: summarise_mode(r) for m, r in records.items()}}
-    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    summary = SlamSummary(seq, src.label, {m: summarise_mode(r) for m, r in records.items()})
+    runs_json = {m: [r.to_json() for r in recs] for m, recs in records.items()}
+    write_text_atomic(out / "summary.json", json.dumps(summary.to_json(), indent=2) + "\n")
     write_text_atomic(out / "runs.json", json.dumps({"seq": seq, "data": src.label, "frames": inp.n_frames,
                                                     "settings": str(settings), "vocabulary": str(vocabulary),
                                                     "pace": scfg.pace, "pace_factor": scfg.pace_factor,
-                                                    "modes": records}, indent=2) + "\n")
+                                                    "modes": runs_json}, indent=2) + "\n")
     md = markdown_summary(summary, src.is_synthetic, records, feed_note(scfg))
     write_text_atomic(out / "summary.md", md)
-    figures = write_figures(out / "figures", inp, summary, records)
-    return SlamReport(summary, records, md, out, tuple(figures))
+    figures = write_figures(out / "figures", inp.gt_cam0[: inp.n_frames], inp.poses_path, summary, records)
+    return SlamReport(summary.to_json(), runs_json, md, out, tuple(figures))

@@ -2,13 +2,35 @@
 
 ``render_world(out, preset, seed)`` writes ``object/``, ``depth_completion/`` and ``odometry/`` trees that the
 KITTI readers of :mod:`pipeline.kitti` load unchanged; ``ensure_world`` renders them on first use. Modules:
-``presets`` (sizes, sensor rig), ``trajectory`` (roads, ego poses), ``meshes`` / ``scene`` (the world),
-``textures`` / ``shading`` (appearance), ``raycast`` / ``sensors`` (open3d ray casting, cameras, LiDAR),
+``presets`` (sizes, sensor rig, folder names), ``trajectory`` (roads, ego poses), ``meshes`` / ``scene`` (the
+world), ``textures`` / ``shading`` (appearance), ``raycast`` / ``sensors`` (open3d ray casting, cameras, LiDAR),
 ``labels`` / ``detections`` (annotations, simulated 2D detections), ``render`` (frames), ``writers`` (trees),
 ``figure`` (the overview PNG).
+
+The names from ``writers`` are loaded on first use, so that importing a light module (``presets``,
+``trajectory``) does not load open3d and the renderer.
 """
 
-from pipeline.synth.presets import PRESETS, SynthPreset, get_preset, load_sensors
-from pipeline.synth.writers import SynthResult, ensure_world, render_world
+from __future__ import annotations
 
-__all__ = ["PRESETS", "SynthPreset", "SynthResult", "ensure_world", "get_preset", "load_sensors", "render_world"]
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from pipeline.synth.presets import PRESETS, SynthPreset, embedded_root, get_preset, load_sensors
+
+if TYPE_CHECKING:  # pragma: no cover
+    from pipeline.synth.writers import SynthResult, ensure_world, render_world
+
+_LAZY = {"SynthResult": "pipeline.synth.writers", "ensure_world": "pipeline.synth.writers",
+         "render_world": "pipeline.synth.writers"}
+
+__all__ = ["PRESETS", "SynthPreset", "SynthResult", "embedded_root", "ensure_world", "get_preset", "load_sensors",
+           "render_world"]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

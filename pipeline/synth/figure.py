@@ -16,6 +16,7 @@ import numpy as np
 
 from pipeline.fsutil import atomic_path
 from pipeline.kitti.files import read_depth_png, read_image
+from pipeline.synth.presets import drive_name
 
 FIGURE = "figure.png"
 
@@ -57,8 +58,6 @@ def compose(rgb: np.ndarray, sparse_m: np.ndarray, dense_m: np.ndarray, gt_m: np
 
 def write_figure(root: Path, oid: str, drive: int, frame: int, split: str) -> Path:
     """Write ``root/figure.png`` for depth-completion frame ``frame`` of drive ``drive`` (object frame ``oid``)."""
-    from pipeline.synth.writers import drive_name
-
     d = Path(root) / "depth_completion" / split / drive_name(drive)
     name = f"{frame:010d}.png"
     rgb = read_image(d / "image_02" / "data" / name)

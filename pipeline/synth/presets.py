@@ -2,11 +2,13 @@
 
 A preset says how much is rendered (object / depth-completion drives, odometry sequences); the sensor rig
 (:class:`SensorConfig`) comes from ``configs/sensors/kitti_000001_calib.yaml``, a real KITTI calibration copied
-as numbers, and the Velodyne HDL-64E pattern.
+as numbers, and the Velodyne HDL-64E pattern. Also the names the world is written under: its folder
+(:func:`embedded_root`) and its depth-completion drives (:func:`drive_name`).
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
@@ -143,3 +145,20 @@ def get_preset(name: str) -> SynthPreset:
     if name not in PRESETS:
         raise ConfigError(f"unknown synth preset {name!r} (known: {', '.join(PRESETS)})", "preset")
     return PRESETS[name]
+
+
+# ----------------------------------------------------------------------------------------- names
+#: The date in the synthetic drives' folder names (KITTI's are ``2011_09_26`` and so on).
+DRIVE_DATE = "2000_01_01"
+
+
+def drive_name(drive: int) -> str:
+    """Folder name of depth-completion drive ``drive`` (0-based): ``2000_01_01_drive_0001_sync`` for 0."""
+    return f"{DRIVE_DATE}_drive_{drive + 1:04d}_sync"
+
+
+def embedded_root(preset: str = "default", seed: int = 0) -> Path:
+    """Folder of the embedded synthetic world (``$DENSELIDAR_DATA_DIR`` or ``data/synth``, then
+    ``<preset>-seed<seed>``); relative to the working directory when the base is relative."""
+    base = Path(os.environ.get("DENSELIDAR_DATA_DIR", "data/synth"))
+    return base / f"{preset}-seed{seed}"

@@ -28,15 +28,16 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
-from tqdm import tqdm
 
+from pipeline import __version__
 from pipeline.errors import DataError
 from pipeline.fsutil import write_text_atomic
 from pipeline.kitti import calib as kcalib
 from pipeline.kitti import files as kfiles
-from pipeline.procutil import worker_pool
+from pipeline.stages import FRAME_RECORDS, STAGE_IDENTITY, FrameStage, read_json
+from pipeline.stages import MANIFEST as STAGE_MANIFEST
 from pipeline.synth.detections import GtObject, simulate_detections
-from pipeline.synth.presets import DEFAULT_SENSORS, SensorConfig, SynthPreset, get_preset, load_sensors
+from pipeline.synth.presets import DEFAULT_SENSORS, SensorConfig, SynthPreset, drive_name, get_preset, load_sensors
 from pipeline.synth.render import (
     FrameRenderer,
     drive_setup,
@@ -52,12 +53,7 @@ from pipeline.synth.trajectory import relative_poses
 
 SYNTH_VERSION = 2
 MANIFEST = "synth_manifest.json"
-DRIVE_DATE = "2000_01_01"
 DETECTION_PREFIX = "dataset/KITTI/object/training/image_2"
-
-
-def drive_name(drive: int) -> str:
-    return f"{DRIVE_DATE}_drive_{drive + 1:04d}_sync"
 
 
 @dataclass(frozen=True)
@@ -214,18 +210,32 @@ def _run_sequence(req: Request, job: Job, root: Path, rig: Rig, nthreads: int) -
     return records
 
 
-def run_job(args: tuple[Request, Job, str, int]) -> tuple[str, list[dict]]:
-    """Render one work unit into ``root`` and record it as done (runs in a worker process)."""
-    req, job, root_s, nthreads = args
-    import cv2
+@dataclass(frozen=True)
+class UnitTask:
+    """Render one work unit into the partial tree ``root`` (picklable; runs in a worker process)."""
 
-    cv2.setNumThreads(1)
-    root = Path(root_s)
-    rig = Rig(req.sensors)
-    fn = _run_drive if job.kind == "drive" else _run_sequence
-    records = fn(req, job, root, rig, nthreads)
-    write_text_atomic(root / ".jobs" / f"{job.name}.json", json.dumps(records))
-    return job.name, records
+    req: Request
+    root: str
+    nthreads: int = 1
+
+    def key(self, job: Job) -> str:
+        return job.name
+
+    def inputs(self, job: Job) -> list[Path]:
+        return []  # everything a unit reads is in the request (the trajectory file by its sha256)
+
+    def __call__(self, job: Job) -> list[dict]:
+        import cv2
+
+        cv2.setNumThreads(1)
+        fn = _run_drive if job.kind == "drive" else _run_sequence
+        return fn(self.req, job, Path(self.root), Rig(self.req.sensors), self.nthreads)
+
+
+def run_job(args: tuple[Request, Job, str, int]) -> tuple[str, list[dict]]:
+    """Render one work unit into a tree outside any stage (benchmarks, tests): ``(name, records)``."""
+    req, job, root, nthreads = args
+    return job.name, UnitTask(req, root, nthreads)(job)
 
 
 # ----------------------------------------------------------------------------------------- whole tree
@@ -241,13 +251,7 @@ class SynthResult:
 
 
 def _read_manifest(root: Path) -> Optional[dict]:
-    p = root / MANIFEST
-    if not p.is_file():
-        return None
-    try:
-        return json.loads(p.read_text())
-    except json.JSONDecodeError:
-        return None
+    return read_json(root / MANIFEST)
 
 
 def _summary(values: list[float]) -> dict:
@@ -346,44 +350,18 @@ def render_world(out: Path, preset: str | SynthPreset = "default", seed: int = 0
         raise DataError("output folder exists and holds something else (another preset, seed or version, or "
                         "not a synthetic tree); remove it or pass --force", out)
     partial = out.with_name(out.name + ".partial")
-    params = partial / ".jobs" / "params.json"
-    if partial.exists():
-        try:
-            same = json.loads(params.read_text()) == ident
-        except (OSError, json.JSONDecodeError):
-            same = False
-        if not same:
-            shutil.rmtree(partial)
-    (partial / ".jobs").mkdir(parents=True, exist_ok=True)
-    write_text_atomic(params, json.dumps(ident, sort_keys=True))
+    # the units are one per-frame stage over the partial tree: another request clears it, a killed render resumes
+    task = UnitTask(req, str(partial))
+    stage = FrameStage("synth-units", partial, settings=ident, code=f"{__version__}+synth{SYNTH_VERSION}")
     jobs = plan_jobs(pre)
-    records: list[dict] = []
-    todo = []
-    for j in jobs:
-        rec = partial / ".jobs" / f"{j.name}.json"
-        if rec.is_file():
-            records += json.loads(rec.read_text())
-        else:
-            todo.append(j)
-    total = sum(j.frames for j in jobs)
-    bar = tqdm(total=total, initial=total - sum(j.frames for j in todo), desc="synth", unit="frame",
-               disable=not progress, dynamic_ncols=True)
-    try:
-        if workers == 1 or len(todo) <= 1:
-            for j in todo:
-                records += run_job((req, j, str(partial), 1))[1]
-                bar.update(j.frames)
-        else:
-            by_name = {j.name: j for j in todo}
-            with worker_pool(min(workers, len(todo))) as pool:
-                for name, recs in pool.imap_unordered(run_job, [(req, j, str(partial), 1) for j in todo]):
-                    records += recs
-                    bar.update(by_name[name].frames)
-    finally:
-        bar.close()
+    res = stage.run(task, jobs, key=task.key, inputs=task.inputs, workers=workers, desc="synth", progress=progress,
+                    size=lambda j: j.frames)
+    records = [r for j in jobs for r in res.records[j.name]]
     rig = Rig(req.sensors)
     summary = _finish(req, partial, records, rig)
-    shutil.rmtree(partial / ".jobs")
+    shutil.rmtree(partial / FRAME_RECORDS)
+    for name in (STAGE_IDENTITY, STAGE_MANIFEST):
+        (partial / name).unlink()
     write_text_atomic(partial / MANIFEST, json.dumps({"status": "complete", "identity": ident, **summary},
                                                      indent=2, sort_keys=True) + "\n")
     if out.exists():

@@ -63,13 +63,15 @@ def test_size_clusters():
     np.testing.assert_array_equal(cls, [0, 5])
     np.testing.assert_allclose(res[1], 0.0)
     np.testing.assert_allclose(class_to_size(cls, res), [[4.0, 1.6, 1.5], MEAN_SIZE_LWH[5]])
-    with pytest.raises(DataError):
+    with pytest.raises(DataError, match="size cluster"):  # a type name from the data
         size_to_class(["Bus"], np.ones((1, 3)))
+    with pytest.raises(ValueError, match="2 types but 1 sizes"):  # arrays that disagree: the caller's error
+        size_to_class(["Car", "Car"], np.ones((1, 3)))
 
 
 def test_one_hot():
     np.testing.assert_array_equal(one_hot(["Cyclist", "Car"]), [[0, 0, 1], [1, 0, 0]])
-    with pytest.raises(DataError):
+    with pytest.raises(DataError, match="classes"):
         one_hot(["Van"])
 
 
@@ -146,10 +148,10 @@ def test_torch_corners_match_geometry(rng):
     got = box_corners_torch(torch.from_numpy(box_center_rect(hwl, loc)), torch.from_numpy(ry),
                             torch.from_numpy(hwl[:, [2, 1, 0]])).numpy()
     np.testing.assert_allclose(got, ref, atol=1e-12)
-    with pytest.raises(DataError):
+    with pytest.raises(ValueError, match="expected center"):
         box_corners_torch(torch.zeros(2, 3), torch.zeros(3), torch.zeros(2, 3))
 
 
 def test_encode_rejects_mismatched_lengths():
-    with pytest.raises(DataError):
+    with pytest.raises(ValueError, match="disagree in length"):
         encode_boxes(["Car"], np.ones((2, 3)), np.ones((2, 3)), np.zeros(2), np.zeros(2))

@@ -173,9 +173,9 @@ def test_dense_points_follow_the_half_open_pixel_rule():
     uv, d = rect_to_image(pts[:, :3].astype(np.float64), calib.P[2])
     np.testing.assert_allclose(d, 8.0, atol=1e-5)
     assert set(np.rint(uv[:, 0]).astype(int)) == {72, 73, 74} and set(np.rint(uv[:, 1]).astype(int)) == {53, 54, 55, 56}
-    with pytest.raises(DataError):
+    with pytest.raises(ValueError, match="like the image"):
         FramePoints.build(calib, (H, W), None, depth[:10])
-    with pytest.raises(DataError):
+    with pytest.raises(ValueError, match="needs a depth map"):
         FramePoints.build(calib, (H, W), None, None).dense_in_box(box)
 
 
@@ -203,12 +203,14 @@ def test_jitter_stays_within_ten_percent(rng):
 
 def test_bad_sources():
     fp = FramePoints.build(_calib(), (H, W), None, None)
-    with pytest.raises(DataError):
+    # source / policy names can come from a shard file (read_shard names it): DataError
+    with pytest.raises(DataError, match="point source"):
         detection_frustums(0, fp, RgbDetections(np.zeros(0, np.int64), np.zeros(0, "<U16"), np.zeros(0),
                                                 np.zeros((0, 4)), np.zeros(0, object)), source="lidar")
-    with pytest.raises(DataError):
+    with pytest.raises(DataError, match="sparse_fill"):
         training_frustums(0, fp, Labels.empty(), source="sparse", policy="sparse_fill")
-    with pytest.raises(DataError):
+    # a scan array of the wrong shape is a caller's error (read_velodyne always gives (N, 4))
+    with pytest.raises(ValueError, match=r"\(N, 4\)"):
         FramePoints.build(_calib(), (H, W), np.zeros((10, 3)))
 
 
@@ -260,5 +262,7 @@ def test_frustum_set_concat_and_select(rng):
     both = FrustumSet.concat([a, a])
     assert len(both) == 4 and list(both.types) == ["Car", "Cyclist", "Car", "Cyclist"]
     assert len(both.select(both.types == "Car")) == 2
-    with pytest.raises(DataError):
+    with pytest.raises(DataError, match="cannot concatenate"):  # sets read from different shard files
         FrustumSet.concat([a, FrustumSet.empty(512, labelled=False)])
+    with pytest.raises(ValueError, match="nothing to concatenate"):
+        FrustumSet.concat([])

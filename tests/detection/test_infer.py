@@ -10,7 +10,6 @@ from detection.boxes import MEAN_SIZE_LWH, frustum_to_rect
 from detection.frustum import FrustumSet
 from detection.infer import labels_by_frame, predict
 from detection.model import FPointNetV1
-from pipeline.errors import DataError
 from pipeline.kitti.files import format_labels, parse_labels
 
 
@@ -61,7 +60,7 @@ def test_predict_by_hand(rng):
 def test_predict_checks_point_count(rng):
     fs = FrustumSet(np.zeros(1, np.int64), np.array(["Car"]), np.zeros((1, 4)), np.zeros(1),
                     np.zeros((1, 64, 4), np.float32), np.ones((1, 64), bool), None, np.ones(1), None, np.ones(1, int))
-    with pytest.raises(DataError):
+    with pytest.raises(ValueError, match="built for 32"):
         predict(_fixed_model(32), fs)
     empty = predict(_fixed_model(64), fs.select(np.zeros(1, bool)))
     assert len(empty) == 0 and labels_by_frame(empty, [3])[3].score.shape == (0,)

@@ -66,6 +66,15 @@ def test_perfect_prediction_has_zero_box_losses():
     assert float(terms.total) == pytest.approx(np.log(2.0), abs=1e-6)
 
 
+def test_shape_mismatches_are_contract_errors():
+    tg = _targets(b=4)
+    with pytest.raises(ValueError, match="3 label rows for 4 boxes"):
+        Targets.from_numpy(np.zeros((3, 16), np.int64), encode_boxes(
+            ["Car"] * 4, np.ones((4, 3)), np.ones((4, 3)) * 10, np.zeros(4), np.zeros(4)))
+    with pytest.raises(ValueError, match="do not fit"):
+        fpointnet_loss(_perfect_output(_targets(b=3)), tg, MEAN)
+
+
 def test_size_residual_enters_the_corner_loss_once():
     tg = _targets()
     out = _perfect_output(tg)

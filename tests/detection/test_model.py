@@ -12,12 +12,8 @@ from pipeline.errors import DataError
 
 
 @pytest.fixture(autouse=True)
-def _one_thread():
-    """Torch on one thread: on a shared 2-core machine intra-op threads slow small models down many times."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+def _one_thread(one_torch_thread):
+    """Torch on one thread (the shared fixture), for every test here."""
 
 
 def _conv_bn(cin, cout):
@@ -90,10 +86,13 @@ def test_output_layout_and_shapes():
 
 def test_shape_checks():
     m = FPointNetV1(width=0.25).eval()
-    with pytest.raises(DataError):
+    with pytest.raises(ValueError, match=r"\(B, N, 4\)"):
         m(torch.zeros(2, 64, 3), torch.zeros(2, 3))
-    with pytest.raises(DataError):
+    with pytest.raises(ValueError, match="one_hot"):
         m(torch.zeros(2, 64, 4), torch.zeros(3, 3))
+    # a bad size can come from a checkpoint's model_config: DataError (load_model names the file)
+    with pytest.raises(DataError, match="F-PointNet size"):
+        FPointNetV1(width=0.0)
 
 
 def test_gather_object_points():

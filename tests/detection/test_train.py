@@ -1,6 +1,9 @@
-"""Training: augmentation keeps points and box consistent, checkpoints load with weights_only, resume."""
+"""Training: augmentation keeps points and box consistent, checkpoints load with weights_only, resume only under
+the same settings, the global batch, the `train detection` arguments."""
 
 from __future__ import annotations
+
+import logging
 
 import numpy as np
 import pytest
@@ -8,16 +11,23 @@ import torch
 
 from detection.boxes import box_corners_torch, class_to_angle, class_to_size
 from detection.frustum import FrustumSet
-from detection.train import FrustumDataset, TrainConfig, load_model, read_checkpoint, train
+from detection.train import (
+    FrustumDataset,
+    TrainConfig,
+    load_model,
+    make_loader,
+    read_checkpoint,
+    save_checkpoint,
+    train,
+    training_settings,
+)
 from pipeline.errors import DataError
+from pipeline.torchutil import DistEnv, training_hash
 
 
 @pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+def _one_thread(one_torch_thread):
+    """Torch on one thread (the shared fixture), for every test here."""
 
 
 def _labelled_set(rng, f=24, n=64) -> FrustumSet:
@@ -108,3 +118,79 @@ def test_bad_checkpoints_and_inputs(tmp_path, rng):
         train(fs, TrainConfig(n_points=1024, epochs=1))
     with pytest.raises(DataError):
         train(fs.select(np.zeros(6, bool)), TrainConfig(n_points=64, epochs=1))
+
+
+def _tiny(**kw) -> TrainConfig:
+    base = dict(width=0.25, n_points=64, n_object_points=32, epochs=1, batch_size=8, device="cpu")
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def _differs(a: dict, b: dict) -> bool:
+    return any(not torch.equal(a[k], b[k]) for k in a)
+
+
+def test_resume_only_under_the_same_training_settings(tmp_path, rng, caplog):
+    fs = _labelled_set(rng, f=12)
+    r1 = train(fs, _tiny(), tmp_path)
+    w1 = {k: v.clone() for k, v in r1.model.state_dict().items()}
+    meta = read_checkpoint(tmp_path / "last.pt")["meta"]
+    assert meta["train_settings"]["lr"] == 1e-3 and meta["train_settings"]["frustums_sha256"] == r1.data
+    assert "epochs" not in meta["train_settings"] and "device" not in meta["train_settings"]
+    # another lr in the same folder after a finished run: trains again from epoch 0
+    with caplog.at_level(logging.INFO, logger="pipeline"):
+        r2 = train(fs, _tiny(lr=5e-3), tmp_path)
+    assert r2.epochs_run == 1 and [h["epoch"] for h in r2.history] == [0]
+    assert _differs(w1, read_checkpoint(tmp_path / "last.pt")["model"])
+    assert any("(lr 0.001 -> 0.005): starting over" in r.getMessage() for r in caplog.records)
+    # same settings, more epochs: resumes at the saved epoch + 1
+    r3 = train(fs, _tiny(lr=5e-3, epochs=2), tmp_path)
+    assert r3.epochs_run == 1 and [h["epoch"] for h in r3.history] == [0, 1] and r3.history[0] == r2.history[0]
+    # only device (and loader workers) differ: resumes with nothing left to do, same weights
+    w3 = {k: v.clone() for k, v in r3.model.state_dict().items()}
+    r4 = train(fs, _tiny(lr=5e-3, epochs=2, device="auto", num_workers=0), tmp_path)
+    assert r4.epochs_run == 0 and not _differs(w3, r4.model.state_dict())
+    # other frustums (e.g. another jitter), same settings: starts over
+    r5 = train(_labelled_set(np.random.default_rng(7), f=12), _tiny(lr=5e-3, epochs=2), tmp_path)
+    assert r5.epochs_run == 2 and r5.data != r1.data
+
+
+def test_exported_weights_record_the_training_hash(tmp_path, rng):
+    fs = _labelled_set(rng, f=6)
+    r = train(fs, _tiny(batch_size=3), tmp_path)
+    save_checkpoint(tmp_path / "model.pt", r.model, None, 0, _tiny(batch_size=3), r.history, data=r.data)
+    a, b = (read_checkpoint(tmp_path / n)["meta"] for n in ("last.pt", "model.pt"))
+    assert a["train_hash"] == b["train_hash"] == training_hash(training_settings(_tiny(batch_size=3), r.data))
+    assert training_hash(training_settings(_tiny(batch_size=3, epochs=9, device="cuda"), r.data)) == a["train_hash"]
+
+
+def test_batch_size_is_the_global_batch(rng):
+    ds = FrustumDataset(_labelled_set(rng, f=24), cfg=_tiny())
+    loader, sampler = make_loader(ds, _tiny(batch_size=12), DistEnv(1, 2, 1))
+    assert loader.batch_size == 6 and sampler is not None and len(sampler) == 12  # 24 frustums, half per rank
+    assert sum(b["points"].shape[0] for b in loader) == 12
+    loader, sampler = make_loader(ds, _tiny(batch_size=12), DistEnv())
+    assert loader.batch_size == 12 and sampler is None
+    with pytest.raises(ValueError, match="below the 2 needed"):
+        make_loader(ds, _tiny(batch_size=3), DistEnv(0, 2, 0))  # 1 per rank: BatchNorm cannot train
+
+
+def test_train_detection_offers_no_shard(capsys):
+    from pipeline.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["train", "detection", "--input", "sparse", "--shard", "0/2"])
+    assert e.value.code == 2 and "unrecognized arguments: --shard 0/2" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        main(["train", "detection", "--help"])
+    help_text = capsys.readouterr().out
+    assert e.value.code == 0 and "--workers" in help_text and "--shard" not in help_text
+
+
+def test_every_train_config_field_is_a_training_key_or_excluded_on_purpose():
+    from dataclasses import fields
+
+    from detection.train import TRAIN_KEYS
+
+    excluded = {"epochs", "device", "num_workers"}
+    assert {f.name for f in fields(TrainConfig)} == set(TRAIN_KEYS) | excluded

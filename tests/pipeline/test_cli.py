@@ -41,3 +41,42 @@ def test_debug_shows_traceback(tmp_path):
 def test_no_group_prints_help(capsys):
     assert main([]) == 0
     assert "GROUP" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv", [
+    ["run", "completion", "--debug"],
+    ["run", "detection", "--debug", "--split", "val"],
+    ["run", "detection", "--split", "val", "--debug"],
+    ["data", "check", "somewhere", "--debug"],
+    ["run", "--debug", "completion"],
+    ["--debug", "run", "completion"],
+])
+def test_debug_is_accepted_after_the_group_or_command(argv):
+    args = build_parser().parse_args(argv)
+    assert args.debug is True
+
+
+def test_debug_defaults_to_false_below_the_top_level():
+    assert build_parser().parse_args(["run", "completion"]).debug is False
+    assert build_parser().parse_args(["data", "check", "somewhere"]).debug is False
+
+
+def test_debug_after_the_command_lets_the_data_error_through(tmp_path, capsys):
+    from pipeline.errors import DataError
+
+    missing = tmp_path / "missing"
+    with pytest.raises(DataError, match="not a folder") as e:
+        main(["data", "check", str(missing), "--debug"])
+    assert e.value.path == str(missing)
+    assert capsys.readouterr().err == ""  # no one-line error: the exception itself propagates
+
+
+@pytest.mark.parametrize("argv", [["run", "completion", "--max-frames", "0"],
+                                  ["run", "completion", "--max-frames", "-3"],
+                                  ["run", "postprocess-sweep", "--max-frames", "0"],
+                                  ["run", "slam", "--seq", "00", "--max-frames", "0"],
+                                  ["run", "slam", "--seq", "00", "--runs", "0"]])
+def test_frame_and_run_counts_must_be_positive(argv, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert e.value.code == 2 and "must be a positive integer" in capsys.readouterr().err

@@ -13,6 +13,7 @@ from pipeline.kitti.calib import read_odometry_calib
 from pipeline.kitti.files import read_poses
 from slam.orbslam import (
     Mode,
+    SlamFrames,
     cam2_to_cam0,
     match_times,
     quaternion_to_matrix,
@@ -57,6 +58,31 @@ def test_quaternion_and_time_matching():
     np.testing.assert_allclose(R, [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-12)
     t = np.array([0.0, 0.1036, 0.2072])
     np.testing.assert_array_equal(match_times(t, np.array([0.2072004, 0.0, 0.15])), [2, 0, -1])
+
+
+def test_contract_errors_and_times_file_errors(tmp_path, real_calib):
+    # arrays and arguments a caller got wrong: ValueError (a traceback), raised before any child starts
+    with pytest.raises(ValueError, match=r"\(N, 4, 4\)"):
+        cam2_to_cam0(np.eye(4), real_calib)
+    images = tuple(tmp_path / f"{i:06d}.png" for i in range(3))
+    with pytest.raises(ValueError, match="3 images but 2 timestamps"):
+        SlamFrames(np.array([0.0, 0.1]), images)
+    frames = SlamFrames(np.array([0.0, 0.1, 0.2]), images)
+    settings, voc = tmp_path / "s.yaml", tmp_path / "v.txt"
+    settings.write_text("%YAML:1.0\n")
+    voc.write_text("")
+    with pytest.raises(ValueError, match="needs a second stream"):
+        run_orbslam("rgbd", frames, settings, voc, tmp_path / "run", W, H)
+    with pytest.raises(ValueError, match="max_lost_frac"):
+        run_orbslam("mono", frames, settings, voc, tmp_path / "run", W, H, max_lost_frac=2.0)
+    assert not (tmp_path / "run").exists()
+    # timestamps that do not increase are the user's times.txt: DataError naming it
+    seq = tmp_path / "seq"
+    seq.mkdir()
+    (seq / "times.txt").write_text("0.0\n0.1\n0.1\n")
+    with pytest.raises(DataError, match="increase") as e:
+        sequence_frames(seq, Mode.MONOCULAR)
+    assert e.value.path == str(seq / "times.txt")
 
 
 # ----------------------------------------------------------------------------------------- runs
@@ -104,6 +130,7 @@ def test_no_depth_never_initialises(tmp_path, planar_seq, settings_path, small_v
     assert run.ok[0] and not run.tracked.any()
 
 
+@pytest.mark.slow
 def test_stereo_and_mono(tmp_path, planar_seq, settings_path, small_vocab):
     stereo = run_orbslam("stereo", sequence_frames(planar_seq, "stereo").head(6), settings_path, small_vocab,
                          tmp_path / "stereo", W, H, timeout_s=120)

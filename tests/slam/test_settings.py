@@ -12,6 +12,7 @@ from pipeline.kitti.calib import write_odometry_calib
 from slam.settings import (
     OrbSlamSettings,
     format_real,
+    format_settings,
     read_settings,
     settings_from_calib,
     write_settings,
@@ -86,3 +87,6 @@ def test_bad_values_rejected():
         OrbSlamSettings(fx=700.0, fy=700.0, cx=600.0, cy=180.0, baseline_m=0.5, width=1242, height=375, fps=10.5)
     with pytest.raises(DataError, match="baseline"):
         OrbSlamSettings(fx=700.0, fy=700.0, cx=600.0, cy=180.0, baseline_m=0.0, width=1242, height=375)
+    # a value of a type no settings file holds is a caller's error
+    with pytest.raises(TypeError, match="unsupported"):
+        format_settings({"Camera.fx": [700.0]})

@@ -14,10 +14,12 @@ from slam.settings import settings_from_calib, write_settings
 from slam.vocabulary import (
     bitwise_majority,
     build_vocabulary,
+    build_vocabulary_from_images,
     default_vocabulary,
     format_vocabulary,
     hamming,
     kmedians,
+    orb_descriptors,
     read_vocabulary,
     resolve_vocabulary,
     write_vocabulary,
@@ -51,6 +53,27 @@ def test_hamming_matches_xor_popcount(rng):
     want = np.array([[sum(bin(int(x) ^ int(y)).count("1") for x, y in zip(ra, rb)) for rb in b] for ra in a])
     np.testing.assert_array_equal(hamming(a, b), want)
     assert hamming(_desc("10110000"), _desc("01110001"))[0, 0] == 3
+
+
+def test_contract_errors_are_value_and_type_errors():
+    # arrays and arguments a caller got wrong: TypeError / ValueError, not the CLI's one-line DataError
+    with pytest.raises(TypeError, match="uint8"):
+        hamming(np.zeros((2, 32), np.int64), _desc("1"))
+    with pytest.raises(ValueError, match=r"\(M, 32\)"):
+        hamming(np.zeros((2, 16), np.uint8), _desc("1"))
+    with pytest.raises(ValueError, match="empty"):
+        bitwise_majority(np.zeros((0, 32), np.uint8))
+    with pytest.raises(ValueError, match="k >= 2"):
+        kmedians(_desc("1", "0"), 1, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="branching factor"):
+        build_vocabulary([_desc("1", "0")], k=1)
+    with pytest.raises(TypeError, match="uint8"):
+        orb_descriptors(np.zeros((8, 8), np.float32))
+    # what the data or the CLI's --k / --levels give stays a DataError
+    with pytest.raises(DataError, match="no ORB descriptors"):
+        build_vocabulary([np.zeros((0, 32), np.uint8)], k=2)
+    with pytest.raises(DataError, match="k in 2..20"):
+        build_vocabulary_from_images([np.zeros((8, 8), np.uint8)], k=1)
 
 
 def test_bitwise_majority_by_hand():

@@ -40,3 +40,19 @@ def test_other_width_refused(tmp_path):
     with pytest.raises(DataError, match="width") as e:
         Completer.from_checkpoint(tmp_path / "m.pt", width=0.25)
     assert e.value.path == str(tmp_path / "m.pt")
+
+
+@pytest.mark.parametrize("meta", [{"width": -1.0}, {"rectify_threshold_m": float("nan")}])
+def test_unusable_checkpoint_meta_is_the_files_fault(tmp_path, meta):
+    m = DCU(width=0.05)
+    save_checkpoint(tmp_path / "m.pt", m, {**m.hparams, "rectification": True, "rectify_threshold_m": 1.0, **meta})
+    with pytest.raises(DataError, match="not usable") as e:
+        Completer.from_checkpoint(tmp_path / "m.pt")
+    assert e.value.path == str(tmp_path / "m.pt")
+
+
+def test_timings_of_each_part_are_reported(depth_tree, tmp_path):
+    write_zero_residual(tmp_path / "m.pt")
+    rgb, sparse, gt = load_frame(DepthCompletionLayout(depth_tree).frames("val")[0])
+    res = Completer.from_checkpoint(tmp_path / "m.pt", device="cpu")(rgb, sparse, gt)
+    assert res.seconds > 0 and res.seconds_prepare > 0 and res.seconds_pp > 0

@@ -17,7 +17,6 @@ from pipeline.completion.losses import (
     ssim_map,
     total_loss,
 )
-from pipeline.errors import DataError
 
 
 def smooth_depth(seed: int = 0, shape=(2, 1, 32, 48), base: float = 40.0) -> torch.Tensor:
@@ -113,11 +112,11 @@ def test_losses_stay_float32_under_bf16_autocast():
 
 def test_bad_inputs():
     d = smooth_depth()
-    with pytest.raises(DataError, match=r"\(B, 1, H, W\)"):
+    with pytest.raises(ValueError, match=r"\(B, 1, H, W\)"):
         depth_loss(d[:, 0], d[:, 0])
-    with pytest.raises(DataError, match="shape"):
+    with pytest.raises(ValueError, match="shape"):
         gradient_loss(d, d[:, :, :16])
-    with pytest.raises(DataError, match="pseudo GT"):
+    with pytest.raises(ValueError, match="pseudo GT"):
         total_loss(d, d, None)
-    with pytest.raises(DataError, match="lambda"):
+    with pytest.raises(ValueError, match="lambda"):
         total_loss(d, d, d, lam=-1.0)

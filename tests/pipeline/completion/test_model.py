@@ -190,18 +190,22 @@ def test_cuda_bf16_matches_cpu():
     assert (got - ref).abs().mean() < 0.1 * (ref - pseudo).abs().mean()
 
 
-def test_bad_inputs_raise_data_error():
+def test_bad_inputs_raise_contract_errors():
+    # tensors a caller got wrong: ValueError / TypeError with a traceback, not the CLI's one-line DataError
     m = DCU(width=0.25)
     rgb, sparse, pseudo = inputs()
-    with pytest.raises(DataError, match="divisible by 16"):
+    with pytest.raises(ValueError, match="divisible by 16"):
         m(rgb[..., :30, :], sparse[..., :30, :], pseudo[..., :30, :])
-    with pytest.raises(DataError, match=r"\[0, 1\]"):
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
         m(rgb * 255, sparse, pseudo)
-    with pytest.raises(DataError, match="like rgb"):
+    with pytest.raises(ValueError, match="like rgb"):
         m(rgb, sparse[..., :16], pseudo)
-    with pytest.raises(DataError, match="pseudo depth"):
+    with pytest.raises(ValueError, match="pseudo depth"):
         m(rgb, sparse)
-    with pytest.raises(DataError, match="float"):
+    with pytest.raises(ValueError, match=r"\(B, 3, H, W\)"):
+        m(rgb[:, :1], sparse, pseudo)
+    with pytest.raises(TypeError, match="float"):
         m((rgb * 255).to(torch.uint8), sparse, pseudo)
+    # hyper-parameters can come from a checkpoint's meta: DataError (Completer.from_checkpoint)
     with pytest.raises(DataError, match="width"):
         DCU(width=0.0)

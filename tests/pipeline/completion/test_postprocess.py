@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from pipeline.completion import DYNAMIC, dynamic_threshold, keep_mask, postprocess
-from pipeline.errors import DataError
 
 
 def test_dynamic_thresholds_at_the_band_edges():
@@ -48,11 +47,24 @@ def test_global_thresholds_none_and_empty_pixels():
 
 def test_bad_inputs():
     a = np.ones((3, 3), np.float32)
-    with pytest.raises(DataError, match="threshold"):
+    with pytest.raises(ValueError, match="threshold"):
         postprocess(a, a, "adaptive")
-    with pytest.raises(DataError, match="threshold"):
+    with pytest.raises(ValueError, match="threshold"):
         postprocess(a, a, -1.0)
-    with pytest.raises(DataError, match="range_from"):
+    with pytest.raises(ValueError, match="range_from"):
         postprocess(a, a, DYNAMIC, range_from="gt")
-    with pytest.raises(DataError, match="same shape"):
+    with pytest.raises(ValueError, match="same shape"):
         postprocess(a, np.ones((3, 4), np.float32))
+    with pytest.raises(TypeError, match="float32"):
+        postprocess(a, a, DYNAMIC, out=np.zeros((3, 3), np.float64))
+    with pytest.raises(ValueError, match=r"shape \(3, 3\)"):
+        postprocess(a, a, DYNAMIC, out=np.zeros((3, 4), np.float32))
+
+
+def test_pp_threshold_of_a_config():
+    from pipeline.completion.postprocess import DYNAMIC, pp_threshold
+
+    assert pp_threshold("dynamic", 3.0) == DYNAMIC and pp_threshold("global", 3) == 3.0
+    assert pp_threshold("none", 3.0) is None
+    with pytest.raises(ValueError, match="pp_mode"):
+        pp_threshold("adaptive", 3.0)

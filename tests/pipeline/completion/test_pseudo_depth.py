@@ -223,12 +223,22 @@ def test_far_and_empty_inputs():
     assert np.all(pseudo_depth(d) == 0)
 
 
-def test_bad_inputs_raise_data_error():
-    with pytest.raises(DataError, match="dtype"):
+def test_bad_inputs_raise_contract_errors():
+    # wrong arrays handed in by code: TypeError / ValueError (a traceback), not the CLI's one-line DataError
+    with pytest.raises(TypeError, match="dtype"):
         pseudo_depth(np.zeros((4, 4), np.uint16))
-    with pytest.raises(DataError, match=r"\(H, W\)"):
+    with pytest.raises(TypeError, match="numpy"):
+        pseudo_depth([[1.0, 2.0]])
+    with pytest.raises(ValueError, match=r"\(H, W\)"):
         pseudo_depth(np.zeros((4, 4, 1), np.float32))
-    with pytest.raises(DataError, match="shape"):
+    with pytest.raises(ValueError, match="empty"):
+        pseudo_depth(np.zeros((0, 4), np.float32))
+    with pytest.raises(ValueError, match="shape"):
         IPBasicFill((4, 4))(np.zeros((5, 4), np.float32))
+    with pytest.raises(TypeError, match="float32"):
+        pseudo_depth(np.zeros((4, 4), np.float32), out=np.zeros((4, 4), np.float64))
+    with pytest.raises(ValueError, match=r"shape \(4, 4\)"):
+        pseudo_depth(np.zeros((4, 4), np.float32), out=np.zeros((4, 5), np.float32))
+    # a bad config value stays a ConfigError (a DataError naming the key)
     with pytest.raises(DataError, match="blur"):
         FillConfig(blur="box")

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from pipeline.completion import gt_plus, penetration_mask, pseudo_depth, rectify
-from pipeline.errors import DataError
 
 
 def wall_with_penetrating_point() -> tuple[np.ndarray, np.ndarray]:
@@ -53,9 +52,9 @@ def test_gt_plus_supplements_gt_where_it_is_empty():
 
 def test_bad_inputs():
     a = np.zeros((4, 5), np.float32)
-    with pytest.raises(DataError, match="same shape"):
+    with pytest.raises(ValueError, match="same shape"):
         rectify(a, np.zeros((4, 6), np.float32))
-    with pytest.raises(DataError, match="threshold"):
+    with pytest.raises(ValueError, match="threshold"):
         rectify(a, a, threshold_m=0.0)
-    with pytest.raises(DataError, match="dtype"):
+    with pytest.raises(TypeError, match="dtype"):
         gt_plus(a.astype(np.uint16), a)

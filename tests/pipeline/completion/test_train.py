@@ -1,8 +1,11 @@
-"""Training: the paper's schedule, checkpoints with resume, loss curves."""
+"""Training: the paper's schedule, checkpoints with resume (only under the same settings), loss curves,
+the global batch."""
 
 from __future__ import annotations
 
 import csv
+import logging
+import math
 
 import pytest
 import torch
@@ -52,3 +55,107 @@ def test_structural_switch_changes_the_loss(depth_tree, tmp_path):
     # same data and seed, same first-epoch depth term; the total includes the structural terms only in a
     assert float(a["loss"]) == pytest.approx(float(a["l_depth"]) + float(a["l_grad"]) + float(a["l_ssim"]), rel=1e-4)
     assert float(b["loss"]) == pytest.approx(float(b["l_depth"]), rel=1e-6)
+
+
+def _loss_epochs(out):
+    return [int(r["epoch"]) for r in csv.DictReader((out / "loss.csv").open())]
+
+
+def _weights(path):
+    return load_checkpoint(path)["model"]
+
+
+def test_resume_only_under_the_same_training_settings(depth_tree, tmp_path, caplog):
+    torch.set_num_threads(1)
+    frames = DepthCompletionLayout(depth_tree).frames("train")[:2]
+    out = tmp_path / "run"
+    first = train_completion(frames, tiny_cfg(epochs=1), out, seed=3)
+    w1 = _weights(out / "model.pt")
+    meta = load_checkpoint(out / "last.pt")["meta"]
+    assert meta["train_hash"] == first.train_hash == load_checkpoint(out / "model.pt")["meta"]["train_hash"]
+    assert meta["train_settings"]["lr"] == 1e-3 and meta["train_settings"]["seed"] == 3
+    assert meta["train_settings"]["frames"] == 2 and "epochs" not in meta["train_settings"]
+    assert "device" not in meta["train_settings"] and "pp_mode" not in meta["train_settings"]
+
+    # another lr, same folder, the old run finished: train again from epoch 0, new weights in model.pt
+    with caplog.at_level(logging.INFO, logger="pipeline"):
+        second = train_completion(frames, tiny_cfg(epochs=1, lr=5e-3), out, seed=3)
+    assert _loss_epochs(out) == [0] and math.isfinite(second.final_loss) and second.train_hash != first.train_hash
+    w2 = _weights(out / "model.pt")
+    assert any(not torch.equal(w1[k], w2[k]) for k in w1)
+    assert load_checkpoint(out / "model.pt")["meta"]["train_settings"]["lr"] == 5e-3
+    assert any("other training settings (lr 0.001 -> 0.005): starting over" in r.getMessage()
+               for r in caplog.records)
+
+    # same settings, more epochs: resumes at saved epoch + 1 (only epoch 1 runs)
+    train_completion(frames, tiny_cfg(epochs=2, lr=5e-3), out, seed=3)
+    assert _loss_epochs(out) == [0, 1]
+    # only the device and post-processing differ: resumes, nothing left to train, weights unchanged
+    w3 = _weights(out / "model.pt")
+    res = train_completion(frames, tiny_cfg(epochs=2, lr=5e-3, device="cpu", pp_mode="none", loader_workers=0),
+                           out, seed=3)
+    assert _loss_epochs(out) == [0, 1] and math.isnan(res.final_loss)
+    assert all(torch.equal(w3[k], v) for k, v in _weights(out / "model.pt").items())
+    # structural_loss switched: starts over although the old run got further
+    train_completion(frames, tiny_cfg(epochs=2, lr=5e-3, structural_loss=False), out, seed=3)
+    rows = list(csv.DictReader((out / "loss.csv").open()))
+    assert [int(r["epoch"]) for r in rows] == [0, 1]
+    assert all(float(r["loss"]) == pytest.approx(float(r["l_depth"]), rel=1e-6) for r in rows)  # no L_grad, L_SSIM
+
+
+def test_fewer_epochs_than_trained_start_over(depth_tree, tmp_path):
+    torch.set_num_threads(1)
+    frames = DepthCompletionLayout(depth_tree).frames("train")[:2]
+    out = tmp_path / "run"
+    train_completion(frames, tiny_cfg(epochs=2), out, seed=0)
+    train_completion(frames, tiny_cfg(epochs=1), out, seed=0)
+    assert _loss_epochs(out) == [0]  # a 2-epoch state is not the 1-epoch model asked for
+    assert load_checkpoint(out / "model.pt")["meta"]["epoch"] == 0
+
+
+def test_batch_size_is_the_global_batch(depth_tree, tmp_path, monkeypatch):
+    import pipeline.completion.train as train_mod
+    from pipeline.torchutil import DistEnv
+
+    torch.set_num_threads(1)
+    seen = []
+
+    def fake_init(device_name):
+        return DistEnv(0, 5, 0), torch.device("cpu")
+
+    monkeypatch.setattr(train_mod, "init_distributed", fake_init)
+
+    class Stop(Exception):
+        pass
+
+    def fake_loader(data, batch_size, **kw):
+        seen.append(batch_size)
+        raise Stop
+
+    monkeypatch.setattr(train_mod, "DataLoader", fake_loader)
+    monkeypatch.setattr(train_mod, "DistributedSampler", lambda *a, **k: None)
+    monkeypatch.setattr(torch.nn.parallel, "DistributedDataParallel", lambda m, **k: m)
+    frames = DepthCompletionLayout(depth_tree).frames("train")
+    with pytest.raises(Stop):
+        train_completion(frames, tiny_cfg(batch_size=12), tmp_path / "a")
+    assert seen == [2]  # 12 over 5 ranks: 2 per rank (remainder dropped)
+    with pytest.raises(ValueError, match="global batch"):
+        train_completion(frames, tiny_cfg(batch_size=4), tmp_path / "b")
+
+
+def test_every_config_field_is_a_training_key_or_excluded_on_purpose():
+    from dataclasses import fields, replace
+
+    from pipeline.config import config_hash
+    from pipeline.config.completion import COMPLETION_STAGE_KEYS, COMPLETION_TRAIN_KEYS
+
+    excluded = {"epochs", "loader_workers", "device", "weights", "pp_mode", "pp_threshold_m"}
+    assert {f.name for f in fields(CompletionConfig)} == set(COMPLETION_TRAIN_KEYS) | excluded
+    assert not excluded & set(COMPLETION_TRAIN_KEYS)
+    # the training stage of `train completion` / `run ablation`: device and PP reuse it, lr and epochs do not
+    c = CompletionConfig()
+    h = config_hash(c, COMPLETION_STAGE_KEYS)
+    assert config_hash(replace(c, device="cpu", pp_mode="none", pp_threshold_m=3.0, weights="w.pt"),
+                       COMPLETION_STAGE_KEYS) == h
+    assert config_hash(replace(c, lr=2e-3), COMPLETION_STAGE_KEYS) != h
+    assert config_hash(replace(c, epochs=3), COMPLETION_STAGE_KEYS) != h

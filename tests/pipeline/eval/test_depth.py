@@ -140,12 +140,23 @@ def test_metrics_are_averaged_over_images_not_pooled_over_pixels():
 
 
 def test_shape_and_empty_ground_truth_checks():
-    with pytest.raises(DataError, match="same"):
+    # arrays of the wrong shape are a caller's error (ValueError); an empty GT is the data's (DataError)
+    with pytest.raises(ValueError, match="same"):
         depth_errors(np.ones((3, 4)), np.ones((3, 5)))
     with pytest.raises(DataError, match="no valid pixel"):
         depth_errors(np.ones((3, 4)), np.zeros((3, 4)))
-    with pytest.raises(DataError, match=r"\(H, W\)"):
+    with pytest.raises(ValueError, match=r"\(H, W\)"):
         depth_errors(np.ones((3, 4, 1)), np.ones((3, 4)))
+    with pytest.raises(ValueError, match="2x2"):
+        edge_mask(np.ones((1, 4)))
+    with pytest.raises(ValueError, match="no images"):
+        evaluate_depth([])
+    # evaluate_depth names the frame of a DataError, and lets a shape error through untouched
+    with pytest.raises(DataError, match="no valid pixel") as e:
+        evaluate_depth([("a.png", np.ones((3, 4)), np.zeros((3, 4)))])
+    assert e.value.path == "a.png"
+    with pytest.raises(ValueError, match="same"):
+        evaluate_depth([("a.png", np.ones((3, 4)), np.ones((3, 5)))])
 
 
 def test_png_folders_round_trip(tmp_path, rng):

@@ -173,10 +173,17 @@ def test_convex_intersection_matches_an_independent_computation(rng):
 
 
 def test_overlap_shape_checks():
-    with pytest.raises(DataError, match=r"\(N, 7\)"):
+    # box arrays of the wrong shape are a caller's error: ValueError, not the CLI's DataError
+    with pytest.raises(ValueError, match=r"\(N, 7\)"):
         iou_bev(np.zeros((2, 6)), np.zeros((1, 7)))
-    with pytest.raises(DataError, match=r"\(N, 4\)"):
+    with pytest.raises(ValueError, match=r"\(N, 4\)"):
         iou_2d(np.zeros((2, 3)), np.zeros((1, 4)))
+    with pytest.raises(ValueError, match="same shape"):
+        overlap_2d_pairs(np.zeros((2, 4)), np.zeros((3, 4)))
+    with pytest.raises(ValueError, match="same shape"):
+        iou_3d_pairs(np.zeros((2, 7)), np.zeros((3, 7)))
+    with pytest.raises(ValueError, match=r"\(P, 4, 2\)"):
+        convex_intersection_area(np.zeros((2, 4, 2)), np.zeros((2, 3, 2)))
 
 
 # ----------------------------------------------------------------------------------------- AP rules
@@ -310,12 +317,14 @@ def test_difficulty_filters():
 
 
 def test_input_checks():
-    with pytest.raises(DataError, match="frames"):
+    # argument errors of the pure evaluator (frame lists always come paired from read_detection_frames)
+    with pytest.raises(ValueError, match="frames"):
         evaluate_detection([Labels.empty()], [])
+    with pytest.raises(ValueError, match="unknown class"):
+        evaluate_detection([], [], classes=("Truck",))
+    # detections without scores are the data's fault: DataError
     with pytest.raises(DataError, match="score"):
         evaluate_detection([make_labels([car()])], [make_labels([car()])])
-    with pytest.raises(DataError, match="unknown class"):
-        evaluate_detection([], [], classes=("Truck",))
 
 
 # ----------------------------------------------------------------------------------------- oracle

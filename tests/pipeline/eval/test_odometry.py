@@ -180,10 +180,28 @@ def test_bad_inputs(tmp_path, seq00):
     with pytest.raises(DataError) as e:
         evaluate_odometry_files(gt_path, short)
     assert e.value.path == str(short) and "10 estimated poses" in e.value.message
+    beyond = tmp_path / "beyond.txt"
+    write_poses(beyond, straight_line(2), frame_ids=np.array([0, 10**6]))
+    with pytest.raises(DataError, match="within") as e:
+        evaluate_odometry_files(gt_path, beyond)
+    assert e.value.path == str(beyond)
     bad = tmp_path / "nan.txt"
     bad.write_text("1 0 0 0 0 1 0 0 0 0 1 nan\n")
     with pytest.raises(DataError, match="non-finite") as e:
         read_trajectory(bad)
     assert e.value.path == str(bad)
-    with pytest.raises(DataError, match="alignment"):
+    # degenerate data is the data's fault (DataError); a wrong argument or array is the caller's (ValueError)
+    with pytest.raises(DataError, match="at least 3 poses"):
+        evaluate_odometry(path(straight_line(2)), path(straight_line(2)), align="se3")
+    with pytest.raises(ValueError, match="alignment"):
         evaluate_odometry(path(straight_line(5)), path(straight_line(5)), align="sim2")
+    with pytest.raises(ValueError, match=r"\(N, 4, 4\)"):
+        segment_errors(straight_line(5)[:, :3], straight_line(5))
+    with pytest.raises(ValueError, match="estimated poses"):
+        segment_errors(straight_line(5), straight_line(4))
+    with pytest.raises(ValueError, match="increasing"):
+        segment_errors(straight_line(5), straight_line(2), est_frames=np.array([3, 1]))
+    nan = straight_line(5)
+    nan[2, 0, 3] = np.nan
+    with pytest.raises(DataError, match="non-finite"):
+        segment_errors(straight_line(5), nan)

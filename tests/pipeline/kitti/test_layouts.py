@@ -95,3 +95,27 @@ def test_missing_rgb_is_named(kitti_samples, tmp_path):
 def test_detect_layout_unknown(tmp_path):
     with pytest.raises(DataError, match="no KITTI layout recognised"):
         layouts.detect_layout(tmp_path)
+
+
+def test_temporaries_and_dotfiles_are_never_frames(kitti_samples, tmp_path):
+    """A killed writer's ``.<stem>.<host>-<pid>.<rand>.tmp.png`` (and any dotfile) is not listed as a frame."""
+    import shutil
+
+    from pipeline.fsutil import HOST_TAG
+
+    root = tmp_path / "object"
+    for d in ("calib", "image_2", "label_2", "velodyne"):
+        shutil.copytree(kitti_samples / "object" / "training" / d, root / "training" / d)
+    shutil.copytree(kitti_samples / "object" / "ImageSets", root / "ImageSets")
+    (root / "training" / "calib" / f".000009.{HOST_TAG}-1.abcdefgh.tmp.txt").write_text("half")
+    (root / "training" / "calib" / ".hidden.txt").write_text("x")
+    lay = layouts.ObjectLayout(root)
+    assert lay.ids_on_disk("val") == lay.ids_on_disk("train") == [f"{i:06d}" for i in range(6)]
+    drive = tmp_path / "dc" / "val" / "2011_09_26_drive_0001_sync"
+    sp = drive / "proj_depth" / "velodyne_raw" / "image_02"
+    sp.mkdir(parents=True)
+    (drive / "image_02" / "data").mkdir(parents=True)
+    files.write_depth_png(sp / "0000000000.png", np.ones((8, 8), np.float32))
+    files.write_depth_png(sp / f".0000000001.{HOST_TAG}-1.abcdefgh.tmp.png", np.ones((8, 8), np.float32))
+    names = [f.name for f in layouts.DepthCompletionLayout(tmp_path / "dc").frames("val")]
+    assert names == ["2011_09_26_drive_0001_sync/0000000000"]

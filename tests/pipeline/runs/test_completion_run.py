@@ -22,14 +22,6 @@ def error_lines(capsys) -> list[str]:
     return [line for line in err.splitlines() if line.startswith("error:")]
 
 
-@pytest.fixture
-def zero_residual(tmp_path):
-    m = DCU(width=0.05)
-    p = tmp_path / "zero.pt"
-    save_checkpoint(p, m, {**m.hparams, "rectification": True, "rectify_threshold_m": 1.0})
-    return p
-
-
 def test_run_completion_writes_predictions_and_summary(depth_tree, zero_residual, tmp_path, capsys):
     torch.set_num_threads(1)
     out = tmp_path / "out"

@@ -9,16 +9,7 @@ import pytest
 import torch
 
 from pipeline.cli import main
-from pipeline.completion.model import DCU
 from pipeline.runs.completion_studies import postprocess_sweep_frame, rectification_quality_frame
-from pipeline.torchutil import save_checkpoint
-
-
-@pytest.fixture
-def zero_residual(tmp_path):
-    m = DCU(width=0.05)
-    save_checkpoint(tmp_path / "z.pt", m, {**m.hparams, "rectification": True, "rectify_threshold_m": 1.0})
-    return tmp_path / "z.pt"
 
 
 def test_rectification_quality_frame_planted():
@@ -52,11 +43,19 @@ def test_studies_end_to_end(depth_tree, zero_residual, tmp_path):
     t2 = json.loads((out / "completion" / "rectification-quality" / "summary.json").read_text())
     assert set(t2["maps"]) == {"sparse", "rectified", "GT", "GT+"}
     assert t2["maps"]["GT+"]["density_pct"] >= t2["maps"]["GT"]["density_pct"]
-    assert main(["run", "postprocess-sweep", *common]) == 2  # needs predictions first
+    assert main(["run", "postprocess-sweep", *common, "--weights", str(tmp_path / "none.pt")]) == 2
     assert main(["run", "completion", *common, "--weights", str(zero_residual)]) == 0
+    pred = sorted((out / "completion" / "val" / "pred" / "dense").rglob("*.png"))
+    stamps = [p.stat().st_mtime_ns for p in pred]
+    assert main(["run", "postprocess-sweep", *common, "--weights", str(zero_residual)]) == 0
+    assert [p.stat().st_mtime_ns for p in pred] == stamps  # the same weights: run completion's predictions reused
+    summary = json.loads((out / "completion" / "postprocess-sweep" / "summary.json").read_text())
+    sw = summary["thresholds"]
+    assert sw["none"]["kept_gt_pct"] == pytest.approx(100.0) and summary["weights"] == str(zero_residual)
+    # --weights is read: the shipped weights predict anew, and the sweep's numbers change with them
     assert main(["run", "postprocess-sweep", *common]) == 0
-    sw = json.loads((out / "completion" / "postprocess-sweep" / "summary.json").read_text())["thresholds"]
-    assert sw["none"]["kept_gt_pct"] == pytest.approx(100.0)
+    shipped = json.loads((out / "completion" / "postprocess-sweep" / "summary.json").read_text())["thresholds"]
+    assert shipped["none"]["rmse_mm"] != pytest.approx(sw["none"]["rmse_mm"], rel=1e-4)
     assert main(["run", "sparsity", *common, "--weights", str(zero_residual)]) == 0
     sp = json.loads((out / "completion" / "sparsity" / "summary.json").read_text())["rmse_mm"]
     assert set(sp) == {"64", "32", "16"}
@@ -66,3 +65,12 @@ def test_studies_end_to_end(depth_tree, zero_residual, tmp_path):
     ab = json.loads((out / "completion" / "ablation" / "summary.json").read_text())["variants"]
     assert list(ab) == ["baseline", "+rectification", "+structural", "+residual"]
     assert all(np.isfinite(v["rmse_mm"]) for v in ab.values())
+
+
+def test_sparsity_reads_the_configured_weights(depth_tree, tmp_path, capsys):
+    """``completion.weights`` is the default of ``--weights`` (it used to be ignored for the shipped file)."""
+    missing = tmp_path / "configured.pt"
+    assert main(["run", "sparsity", "--data", str(depth_tree), "--out", str(tmp_path / "o"),
+                 "--set", f"completion.weights={missing}"]) == 2
+    err = capsys.readouterr().err
+    assert str(missing) in err and "Traceback" not in err

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import logging
-import shutil
 
 import numpy as np
 import pytest
@@ -14,13 +13,11 @@ from detection.export import read_shard
 from detection.model import FPointNetV1
 from detection.train import TrainConfig, save_checkpoint
 from pipeline.cli import main
-from pipeline.completion.model import DCU
 from pipeline.completion.pseudo_depth import pseudo_depth
 from pipeline.eval.detection import evaluate_detection_dirs
 from pipeline.kitti.calib import read_object_calib
 from pipeline.kitti.files import read_depth_png, read_labels, read_png_info, read_rgb_detections, read_velodyne
 from pipeline.kitti.geometry import project_velo, sparse_depth_from_scan
-from pipeline.torchutil import save_checkpoint as save_torch_checkpoint
 
 TINY = ["--set", "detection.width=0.125", "--set", "detection.n_points=64", "--set", "detection.m_points=32",
         "--set", "detection.epochs=1", "--set", "detection.batch_size=4", "--set", "detection.device=cpu",
@@ -41,27 +38,6 @@ def _one_thread_and_clean_log():
         if h not in handlers:
             logger.removeHandler(h)
             h.close()
-
-
-@pytest.fixture
-def tree(kitti_samples, tmp_path):
-    """A temporary object tree holding the 6 real frames, the real split files and the real 2D detections."""
-    src = kitti_samples / "object"
-    root = tmp_path / "object"
-    for d in ("calib", "image_2", "label_2", "velodyne"):
-        shutil.copytree(src / "training" / d, root / "training" / d)
-    shutil.copytree(src / "ImageSets", root / "ImageSets")
-    shutil.copytree(src / "rgb_detections", root / "rgb_detections")
-    return root
-
-
-@pytest.fixture
-def zero_residual(tmp_path):
-    """A completion checkpoint whose residual head is zero: it predicts the pseudo depth exactly."""
-    m = DCU(width=0.05)
-    p = tmp_path / "zero.pt"
-    save_torch_checkpoint(p, m, {**m.hparams, "rectification": True, "rectify_threshold_m": 1.0})
-    return p
 
 
 def error_lines(capsys) -> list[str]:
@@ -86,6 +62,7 @@ def expected_sparse_frustums(tree, min_height=25.0, min_points=5) -> int:
     return n
 
 
+@pytest.mark.slow
 def test_train_and_run_detection_end_to_end(tree, zero_residual, tmp_path, capsys):
     out = tmp_path / "out"
     args = ["--data", str(tree), "--out", str(out), *TINY, "--set", f"completion.weights={zero_residual}"]
@@ -135,7 +112,7 @@ def test_train_and_run_detection_end_to_end(tree, zero_residual, tmp_path, capsy
     info = read_png_info(tree / "training" / "image_2" / "000001.png")
     sparse = sparse_depth_from_scan(read_velodyne(tree / "training" / "velodyne" / "000001.bin"), calib,
                                     (info.height, info.width))
-    cached = read_depth_png(out / "detection" / "depth" / "dense_pp" / "000001.png")
+    cached = read_depth_png(out / "detection" / "depth" / "completion" / "dense_pp" / "000001.png")
     np.testing.assert_allclose(cached, pseudo_depth(sparse), atol=1 / 256 + 1e-3)
     md = (run_dir / "summary.md").read_text()
     assert "| Sparse LiDAR (`sparse`) |" in md and "paper, KITTI: DenseLiDAR (w PP) | 85.52 | 72.33" in md

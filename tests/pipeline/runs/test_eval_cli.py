@@ -113,6 +113,7 @@ def test_eval_detection_wrong_column_count_is_one_line(tmp_path, capsys):
 
 
 # ----------------------------------------------------------------------------------------- odometry
+@pytest.mark.slow
 def test_eval_odometry_json_and_plots(kitti_samples, tmp_path, capsys):
     odo = kitti_samples / "odometry"
     out = tmp_path / "odo.json"

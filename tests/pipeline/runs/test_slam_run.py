@@ -94,6 +94,7 @@ def one_error_line(capsys) -> str:
 
 
 # ----------------------------------------------------------------------------------------- end to end
+@pytest.mark.slow
 def test_every_mode_end_to_end(world, tmp_path, capsys):
     out = tmp_path / "res"
     assert main(slam_args(world, out, "--runs", "2", "--set", "slam.max_lost_frac=0.5")) == 0
@@ -151,6 +152,7 @@ def test_every_mode_end_to_end(world, tmp_path, capsys):
     assert json.loads((seq_out / "summary.json").read_text()) == summary
 
 
+@pytest.mark.slow
 def test_broken_settings_key_fails_and_the_next_run_proceeds(world, tmp_path, capsys):
     """RGBD.DepthMapFactor written as an integer: ORB-SLAM3 calls exit(-1) in RGB-D mode (the only mode that
     reads the key). Both RGB-D runs fail ('-'), and the command goes on: the stereo runs after them work."""
@@ -178,6 +180,7 @@ def test_broken_settings_key_fails_and_the_next_run_proceeds(world, tmp_path, ca
 
 
 # ----------------------------------------------------------------------------------------- vocabulary
+@pytest.mark.slow
 def test_default_vocabulary_is_built_once_and_the_environment_wins(world, tmp_path, monkeypatch):
     from slam.vocabulary import read_vocabulary
 
@@ -205,13 +208,14 @@ def test_default_vocabulary_is_built_once_and_the_environment_wins(world, tmp_pa
 
 
 # ----------------------------------------------------------------------------------------- shards
+@pytest.mark.slow
 def test_shards_export_their_frames_then_the_runs_start(world, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     out = Path("res")  # relative, as the default results/: the ORB-SLAM child runs in another folder
     args = slam_args(world, out, "--modes", "rgbd_sparse", "--runs", "1")
     assert main(args + ["--shard", "0/2"]) == 0
     assert "shard 0/2 done" in capsys.readouterr().out
-    pngs = sorted(p.name for p in (out / "slam/00/rgbd/sparse/depth_2").glob("*.png"))
+    pngs = sorted(p.name for p in (out / "slam/00/depth/sparse/sparse").glob("*.png"))
     assert pngs == [f"{i:06d}.png" for i in range(0, N, 2)]
     assert not (out / "slam/00/summary.json").exists()
     assert main(args + ["--shard", "1/2"]) == 0

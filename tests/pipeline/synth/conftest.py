@@ -29,3 +29,11 @@ def tiny_root(tiny_world) -> Path:
 @pytest.fixture(scope="session")
 def tiny_seed() -> int:
     return TINY_SEED
+
+
+def pytest_collection_modifyitems(items):
+    """Every test that needs the rendered ``tiny`` world is ``slow``: its render (once a session) took 93-147 s
+    on 2 shared cores, so ``pytest -m "not slow"`` must not start it."""
+    for item in items:
+        if "tiny_world" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.slow)

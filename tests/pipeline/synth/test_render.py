@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from pipeline.kitti.calib import read_object_calib
 from pipeline.kitti.files import read_poses
@@ -43,6 +44,7 @@ def test_penetration_share_by_hand():
     assert penetration_share(sparse, dense) == 0.5  # of the two sparse pixels with a dense value, one is behind
 
 
+@pytest.mark.slow
 def test_worlds_are_pure_functions_of_the_seed():
     pre = get_preset("tiny")
     a = drive_setup.__wrapped__(5, 0, pre, 1.65)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from pipeline.kitti.geometry import rect_to_image, transform_points
 from pipeline.synth import meshes as M
@@ -40,6 +41,7 @@ def test_box_pixels_cover_every_pixel_that_sees_the_box():
             assert len(pix) < 2.0 * len(hit) + 4 * RIG.W
 
 
+@pytest.mark.slow
 def test_lidar_on_an_empty_road_sees_the_ground_at_its_mounting_height():
     ground = M.part(np.array([[-500, -500, 0], [500, -500, 0], [500, 500, 0], [-500, 500, 0.0]]),
                     np.array([[0, 1, 2], [0, 2, 3]]), M.Material.ASPHALT)
@@ -84,6 +86,7 @@ def test_limiting_agent_rays_to_their_boxes_and_shadow_volumes_changes_nothing()
     assert (a.instance >= 1_000_000).sum() > 1000
 
 
+@pytest.mark.slow
 def test_camera_3_reusing_camera_2_shading_matches_its_own_render():
     from pipeline.synth.presets import get_preset
     from pipeline.synth.render import FrameRenderer, drive_setup, frame_rng

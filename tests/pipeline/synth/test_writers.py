@@ -237,15 +237,15 @@ def test_finished_tree_is_reused_and_other_content_refused(tiny_root, tiny_seed,
 def test_a_failed_run_never_looks_finished_and_resumes(tmp_path, monkeypatch):
     out = tmp_path / "w"
     calls = []
-    real = writers.run_job
+    real = writers.UnitTask.__call__
 
-    def failing(args):
-        calls.append(args[1].name)
-        if args[1].kind == "drive" and args[1].index == 1:
+    def failing(self, job):
+        calls.append(job.name)
+        if job.kind == "drive" and job.index == 1:
             raise RuntimeError("killed")
-        return real(args)
+        return real(self, job)
 
-    monkeypatch.setattr(writers, "run_job", failing)
+    monkeypatch.setattr(writers.UnitTask, "__call__", failing)
     small = SynthPreset("micro", train_drives=1, val_drives=1, frames_per_drive=1, odometry_sequences=1,
                          odometry_frames=2, gt_window=1, chunk_frames=2)
     with pytest.raises(RuntimeError):
@@ -253,11 +253,17 @@ def test_a_failed_run_never_looks_finished_and_resumes(tmp_path, monkeypatch):
     assert not out.exists()
     partial = out.with_name("w.partial")
     assert not (partial / MANIFEST).exists()
-    done = sorted(p.name for p in (partial / ".jobs").glob("*.json") if p.name != "params.json")
-    assert done  # the units finished before the failure are recorded
+    done = sorted(p.stem for p in (partial / ".frames").glob("*.json"))
+    assert done and len(done) < len(writers.plan_jobs(small))  # the units finished before the failure are recorded
     calls.clear()
-    monkeypatch.setattr(writers, "run_job", real)
+
+    def recording(self, job):
+        calls.append(job.name)
+        return real(self, job)
+
+    monkeypatch.setattr(writers.UnitTask, "__call__", recording)
     res = render_world(out, preset=small, seed=1, workers=1, progress=False)
+    assert sorted(calls) == sorted(j.name for j in writers.plan_jobs(small) if j.name not in done)  # resumed
     assert (out / MANIFEST).is_file() and not partial.exists()
     assert res.counts["object_train"] == 1 and res.counts["object_val"] == 1 and res.counts["odometry_frames"] == 2
 

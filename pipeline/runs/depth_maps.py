@@ -1,0 +1,197 @@
+"""Depth maps for the downstream consumers, made in one place: sparse, pseudo, dense and dense + PP.
+
+Detection (object frames) and SLAM (odometry frames) both need, per frame of camera 2, the sparse depth of the
+scan, IP-Basic's pseudo depth and DenseLiDAR's prediction without / with post-processing. This module makes them
+once, as KITTI depth PNGs (metres x 256), through :class:`pipeline.stages.FrameStage` caches. The maps come in
+three groups, each its own stage and folder below the caller's root:
+
+- ``sparse/sparse/<key>.png``: the scan projected into camera 2 (nearest return per pixel);
+- ``pseudo/pseudo/<key>.png``: the pseudo depth of that sparse depth;
+- ``completion/{dense,dense_pp}/<key>.png``: the DenseLiDAR unit's prediction and its post-processed version
+  (one network pass gives both; the stage's identity holds the weights' sha256 and the PP settings).
+
+Each group's identity also holds the data root and the code version; each frame's record the fingerprint of
+the files it read (scan, calibration, and the image for the network), so another tree, a re-rendered world or
+other weights never reuse a map.
+
+The completion checkpoint is chosen by :func:`completion_weights`: ``--weights`` of the command, else the
+config's ``completion.weights``, else the shipped ``pipeline/weights/completion_default.pt``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional, Sequence
+
+import numpy as np
+
+from pipeline.config.completion import CompletionConfig
+from pipeline.errors import DataError
+from pipeline.stages import FrameStage, Shard
+
+DEPTH_KINDS = ("sparse", "pseudo", "dense", "dense_pp")
+NETWORK_KINDS = ("dense", "dense_pp")
+GROUPS = {"sparse": ("sparse",), "pseudo": ("pseudo",), "completion": NETWORK_KINDS}
+GROUP_OF = {k: g for g, kinds in GROUPS.items() for k in kinds}
+SHIPPED_COMPLETION_WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "completion_default.pt"
+
+
+def completion_weights(cfg: CompletionConfig, override: Optional[Path] = None, *, must_exist: bool = True) -> Path:
+    """The completion checkpoint: ``override`` (a command's ``--weights``), else ``cfg.weights``, else the shipped
+    default; DataError naming it when it does not exist (and ``must_exist``)."""
+    if override is not None:
+        path = Path(override)
+    elif cfg.weights:
+        path = Path(cfg.weights)
+    else:
+        path = SHIPPED_COMPLETION_WEIGHTS
+    if must_exist and not path.is_file():
+        raise DataError("completion weights not found (train with `pipeline train completion` and pass --weights or "
+                        "set completion.weights)", path)
+    return path
+
+
+def completer(weights: str, device: str):
+    """The cached :class:`~pipeline.completion.infer.Completer` of ``weights`` in this process."""
+    from pipeline.completion.infer import cached_completer
+
+    return cached_completer(weights, device)
+
+
+# ----------------------------------------------------------------------------------------- one frame
+@dataclass(frozen=True)
+class DepthItem:
+    """One camera-2 frame: its output name, image, scan and calibration (``object`` or ``odometry`` file)."""
+
+    key: str
+    image: str
+    scan: str
+    calib: str
+    calib_format: str  # "object" | "odometry"
+
+
+def sparse_depth(item: DepthItem, shape: Optional[tuple[int, int]] = None) -> np.ndarray:
+    """The scan of ``item`` projected into camera 2, (H, W) [m], 0 where no return (image size from its PNG)."""
+    from pipeline.kitti.calib import read_object_calib, read_odometry_calib
+    from pipeline.kitti.files import read_png_info, read_velodyne
+    from pipeline.kitti.geometry import sparse_depth_from_scan
+
+    if shape is None:
+        info = read_png_info(item.image)
+        shape = (info.height, info.width)
+    calib = read_object_calib(item.calib) if item.calib_format == "object" else read_odometry_calib(item.calib)
+    return sparse_depth_from_scan(read_velodyne(item.scan), calib, shape, cam=2)
+
+
+@dataclass(frozen=True)
+class DepthMapJob:
+    """Write one group's maps of a frame (picklable for worker processes)."""
+
+    root: str
+    group: str
+    weights: Optional[str] = None
+    device: str = "auto"
+    pp_mode: str = "dynamic"
+    pp_threshold_m: float = 1.0
+
+    @property
+    def stage_dir(self) -> Path:
+        return Path(self.root) / self.group
+
+    def path(self, kind: str, key: str) -> Path:
+        return self.stage_dir / kind / f"{key}.png"
+
+    def key(self, item: DepthItem) -> str:
+        return item.key
+
+    def inputs(self, item: DepthItem) -> list[Path]:
+        files = [Path(item.scan), Path(item.calib)]
+        return files + [Path(item.image)] if self.group == "completion" else files
+
+    def outputs(self, item: DepthItem) -> list[Path]:
+        return [self.path(k, item.key) for k in GROUPS[self.group]]
+
+    def __call__(self, item: DepthItem) -> dict:
+        """Compute and write this group's maps of ``item``; returns each map's density (share of pixels > 0)."""
+        from pipeline.kitti.files import read_image, write_depth_png
+
+        if self.group == "completion":
+            from pipeline.completion.postprocess import pp_threshold
+
+            rgb = read_image(item.image)
+            res = completer(self.weights, self.device)(rgb, sparse_depth(item, rgb.shape[:2]),
+                                                       pp_threshold=pp_threshold(self.pp_mode, self.pp_threshold_m))
+            maps = {"dense": res.dense, "dense_pp": res.dense_pp}
+        elif self.group == "pseudo":
+            from pipeline.completion.pseudo_depth import pseudo_depth
+
+            maps = {"pseudo": pseudo_depth(sparse_depth(item))}
+        else:
+            maps = {"sparse": sparse_depth(item)}
+        for kind, depth in maps.items():
+            write_depth_png(self.path(kind, item.key), depth)
+        return {kind: float((depth > 0).mean()) for kind, depth in maps.items()}
+
+
+# ----------------------------------------------------------------------------------------- the stages
+@dataclass(frozen=True)
+class DepthMaps:
+    """Where the maps of each kind lie once made: ``folder(kind) / <key>.png``; ``complete`` over all frames."""
+
+    root: Path
+    complete: bool
+    density: dict
+
+    def folder(self, kind: str) -> Path:
+        return self.root / GROUP_OF[kind] / kind
+
+    def path(self, kind: str, key: str) -> Path:
+        return self.folder(kind) / f"{key}.png"
+
+
+def depth_map_stage(group: str, root: Path, data_root: Path, cfg: CompletionConfig,
+                    weights: Optional[Path] = None) -> tuple[FrameStage, DepthMapJob]:
+    """The :class:`FrameStage` and job of one group of maps below ``root`` for the tree ``data_root``."""
+    if group not in GROUPS:
+        raise ValueError(f"unknown depth-map group {group!r}")
+    if group == "completion":
+        w = completion_weights(cfg, weights)
+        job = DepthMapJob(str(root), group, str(w), cfg.device, cfg.pp_mode, cfg.pp_threshold_m)
+        settings = {"device": cfg.device, "pp": [cfg.pp_mode, cfg.pp_threshold_m]}
+        return FrameStage(f"depth-{group}", job.stage_dir, data_root, weights=[w], settings=settings), job
+    job = DepthMapJob(str(root), group)
+    return FrameStage(f"depth-{group}", job.stage_dir, data_root), job
+
+
+def ensure_depth_maps(items: Sequence[DepthItem], kinds: Sequence[str], root: Path, data_root: Path,
+                      cfg: CompletionConfig, *, weights: Optional[Path] = None, workers: int = 1,
+                      shard: Shard = Shard(), desc: str = "depth") -> DepthMaps:
+    """Make the maps of ``kinds`` for ``items`` below ``root`` (cached; this shard's frames only).
+
+    Returns where they lie, whether every frame of every asked group is done, and the mean density per kind.
+    """
+    bad = [k for k in kinds if k not in DEPTH_KINDS]
+    if bad:
+        raise ValueError(f"unknown depth kinds {bad}")
+    groups = [g for g in GROUPS if any(GROUP_OF[k] == g for k in kinds)]
+    complete, density = True, {}
+    for g in groups:
+        stage, job = depth_map_stage(g, Path(root), data_root, cfg, weights)
+        res = stage.run(job, list(items), key=job.key, inputs=job.inputs, outputs=job.outputs, workers=workers,
+                        shard=shard, desc=f"{desc} ({', '.join(GROUPS[g])})")
+        complete &= res.complete
+        for kind in GROUPS[g]:
+            vals = [r[kind] for r in res.records.values()]
+            density[kind] = float(np.mean(vals)) if vals else None
+    return DepthMaps(Path(root), complete, density)
+
+
+def map_stage_identity(kind: str, root: Path, data_root: Path, cfg: CompletionConfig,
+                       weights: Optional[Path] = None) -> dict:
+    """The identity of the stage that makes ``kind`` (what a consumer of those maps depends on)."""
+    return depth_map_stage(GROUP_OF[kind], Path(root), data_root, cfg, weights)[0].identity()
+
+
+__all__ = ["DEPTH_KINDS", "NETWORK_KINDS", "DepthItem", "DepthMapJob", "DepthMaps", "completion_weights",
+           "completer", "depth_map_stage", "ensure_depth_maps", "map_stage_identity", "sparse_depth"]

@@ -1,0 +1,59 @@
+"""``run slam``'s figures: every mode's trajectory against the ground truth, and the devkit's per-length errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from pipeline.runs.slam_report import MODES, RunRecord, SlamSummary
+
+
+def representative_run(records: Sequence[RunRecord]) -> RunRecord | None:
+    """The run a mode's figures show: the median t_rel of the scored runs, else the first tracked one."""
+    ok = [r for r in records if not r.failed and r.trajectory]
+    if not ok:
+        return None
+    scored = [r for r in ok if r.t_rel_pct is not None]
+    return sorted(scored, key=lambda r: r.t_rel_pct)[(len(scored) - 1) // 2] if scored else ok[0]
+
+
+def write_figures(fig_dir: Path, gt_cam0: np.ndarray, gt_path: Path, summary: SlamSummary,
+                  records: Mapping[str, Sequence[RunRecord]]) -> list[Path]:
+    """Trajectories of every mode against the ground truth, and the per-length errors of each mode.
+
+    Args:
+        fig_dir: folder of ``trajectories.png`` and ``per_length_<mode>.png``.
+        gt_cam0: (N, 4, 4) ground-truth camera-0 poses of the frames that were run [m].
+        gt_path: the ground-truth pose file the runs are scored against.
+        summary: the sequence's summary (its name and data label title the figures).
+        records: mode -> its runs' records; a mode's figures show its :func:`representative_run`.
+    """
+    from evo.core.trajectory import PosePath3D
+
+    from pipeline.eval.odometry import evaluate_odometry_files
+    from pipeline.eval.plots import plot_per_length_errors, plot_trajectories
+
+    written = []
+    trajs = [PosePath3D(poses_se3=list(gt_cam0))]
+    labels = ["ground truth"]
+    for name, recs in records.items():
+        rep = representative_run(recs)
+        if rep is None:
+            continue
+        align = MODES[name].align
+        res, _, aligned = evaluate_odometry_files(gt_path, rep.trajectory, align)
+        trajs.append(aligned)
+        t = "" if rep.t_rel_pct is None else f", t_rel {rep.t_rel_pct:.2f} %"
+        labels.append(f"{name} (run {rep.run}{t}{', Sim(3)' if align == 'sim3' else ''})")
+        if rep.t_rel_pct is not None:
+            written.append(plot_per_length_errors(
+                res, fig_dir / f"per_length_{name}.png",
+                title=f"seq {summary.seq} {name}, run {rep.run}: t_rel {res.t_rel_pct:.2f} %, r_rel "
+                      f"{res.r_rel_deg_per_100m:.2f} deg/100m (align {res.align}) - {summary.data}"))
+    written.append(plot_trajectories(trajs, labels, fig_dir / "trajectories.png"))
+    return written
+
+
+__all__ = ["representative_run", "write_figures"]

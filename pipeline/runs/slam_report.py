@@ -1,0 +1,299 @@
+"""``run slam``'s results as typed values: the modes, each run's scores, each mode's summary, the paper's Table 6
+and ``summary.md``.
+
+:mod:`pipeline.runs.slam` runs ORB-SLAM and writes the files: a :class:`RunRecord` per run (``runs.json``, the
+mode stages' manifests), a :class:`SlamSummary` (``summary.json``) and :func:`markdown_summary` (``summary.md``).
+Only :func:`score_run` reads files (the run's trajectory and the ground truth); the rest is pure.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Mapping, Optional, Sequence
+
+import numpy as np
+
+from pipeline.config.slam import SlamConfig
+from pipeline.errors import DataError
+from pipeline.report import finite_or_none, markdown_table
+
+
+@dataclass(frozen=True)
+class ModeSpec:
+    """One row of the table: ORB-SLAM's sensor mode, the depth source fed to RGB-D, the alignment used to
+    score it and the name of its row in the paper's Table 6 (None: not in the paper)."""
+
+    name: str
+    sensor: str
+    source: Optional[str]
+    align: str
+    paper_row: Optional[str]
+    label: str
+
+
+MODES: dict[str, ModeSpec] = {
+    "mono": ModeSpec("mono", "mono", None, "sim3", "Monocular", "Monocular"),
+    "stereo": ModeSpec("stereo", "stereo", None, "none", "Stereo", "Stereo"),
+    "rgbd_sparse": ModeSpec("rgbd_sparse", "rgbd", "sparse", "none", "+SparseD", "+SparseD"),
+    "rgbd_pseudo": ModeSpec("rgbd_pseudo", "rgbd", "pseudo", "none", None, "+PseudoD (IP-Basic)"),
+    "rgbd_dense": ModeSpec("rgbd_dense", "rgbd", "dense", "none", "+OursD(w/o PP)", "+OursD(w/o PP)"),
+    "rgbd_dense_pp": ModeSpec("rgbd_dense_pp", "rgbd", "dense_pp", "none", "+OursD(w PP)", "+OursD(w PP)"),
+}
+
+# The paper's Table 6: ORB-SLAM2 on real KITTI odometry 00-10, 25 runs each; (t_rel %, r_rel deg/100 m),
+# None = tracking failure ('-'), and the mean matched ORB points per frame (MP).
+_PAPER_ROWS = {
+    "Monocular": ("0.80/1.32 - - 0.49/0.37 0.70/0.25 0.88/0.90 1.10/0.42 0.89/0.23 3.06/1.41 - 1.01/9.16", 162),
+    "Stereo": ("0.71/0.25 1.48/0.21 0.80/0.26 0.80/0.20 0.47/0.15 0.39/0.16 0.47/0.15 0.49/0.28 1.03/0.30 "
+               "0.89/0.26 0.66/0.30", 318),
+    "+SparseD": ("- - - - - - - - - - -", 0),
+    "+DeepLiDARD": ("0.83/0.39 7.41/2.43 1.00/0.37 1.25/0.39 3.83/3.18 1.30/0.36 3.52/1.08 1.08/0.45 2.23/0.60 "
+                    "2.44/0.47 2.83/1.01", 359),
+    "+OursD(w/o PP)": ("0.81/0.38 45.70/9.24 1.03/0.39 1.24/0.37 1.17/1.29 0.51/0.32 0.57/0.39 0.46/0.38 "
+                       "1.33/0.48 0.94/0.35 0.89/0.53", 417),
+    "+OursD(w PP)": ("0.70/0.24 19.71/6.21 0.77/0.25 1.13/0.23 0.71/0.47 0.53/0.22 0.43/0.19 0.44/0.25 1.04/0.33 "
+                     "0.85/0.25 0.94/0.29", 402),
+}
+
+
+def paper_table6() -> dict[str, dict]:
+    """``{row: {"seqs": {"00": (t_rel, r_rel) | None, ..., "10": ...}, "mp": int}}`` (the paper's Table 6)."""
+    out = {}
+    for row, (cells, mp) in _PAPER_ROWS.items():
+        seqs = {}
+        for i, cell in enumerate(cells.split()):
+            seqs[f"{i:02d}"] = None if cell == "-" else tuple(float(x) for x in cell.split("/"))
+        out[row] = {"seqs": seqs, "mp": mp}
+    return out
+
+
+# ----------------------------------------------------------------------------------------- runs
+def _fmt(x: Optional[float], digits: int = 2) -> str:
+    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One ORB-SLAM run of a mode: tracking figures of every run, the devkit's errors of a run that did not fail.
+
+    The tracking fields are :meth:`slam.orbslam.SlamRun.summary`'s; t_rel [%], r_rel [deg/100 m], APE RMSE [m],
+    the alignment's scale and the number of scored segments are None / 0 for a failed or unscored run, and
+    ``not_scored`` says why a tracked run has no t_rel.
+    """
+
+    run: int
+    failed: bool
+    reason: Optional[str]
+    returncode: Optional[int]
+    frames: int
+    tracked_frac: float
+    trajectory_frames: int
+    matched_points: float
+    fps: Optional[float]
+    wall_s: float
+    log: str
+    t_rel_pct: Optional[float] = None
+    r_rel_deg_per_100m: Optional[float] = None
+    ape_rmse_m: Optional[float] = None
+    scale: Optional[float] = None
+    segments: int = 0
+    trajectory: Optional[str] = None
+    not_scored: Optional[str] = None
+
+    def to_json(self) -> dict:
+        """The ``runs.json`` record, keys in field order."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def from_json(cls, d: Mapping) -> "RunRecord":
+        """A record read back from ``runs.json`` or a mode stage's manifest; ValueError for other keys."""
+        names = [f.name for f in fields(cls)]
+        if set(d) != set(names):
+            missing, extra = sorted(set(names) - set(d)), sorted(set(d) - set(names))
+            raise ValueError(f"not a run record: missing {missing}, unknown {extra}")
+        return cls(**{k: d[k] for k in names})
+
+    def state(self) -> str:
+        """The run's outcome in words, for the log."""
+        if self.failed:
+            return f"failed: {self.reason}"
+        if self.t_rel_pct is None:
+            return f"not scored: {self.not_scored} (APE {_fmt(self.ape_rmse_m, 3)} m)"
+        return (f"t_rel {self.t_rel_pct:.2f} %, r_rel {self.r_rel_deg_per_100m:.2f} deg/100m, "
+                f"APE {self.ape_rmse_m:.2f} m")
+
+
+_TRACKING_KEYS = ("failed", "reason", "returncode", "frames", "tracked_frac", "trajectory_frames", "matched_points",
+                  "fps", "wall_s", "log")
+
+
+def score_run(run, k: int, spec: ModeSpec, traj_path: Path, gt_path: Path) -> RunRecord:
+    """Run ``k``'s record: tracking figures, and t_rel / r_rel / APE for a run that did not fail.
+
+    ``run`` is a :class:`slam.orbslam.SlamRun`; its trajectory ``traj_path`` (KITTI poses, camera 0) is scored
+    against ``gt_path`` with the mode's alignment.
+    """
+    from pipeline.eval.odometry import evaluate_odometry_files
+
+    s = run.summary()
+    rec = RunRecord(run=k, **{key: s[key] for key in _TRACKING_KEYS})
+    if run.failed:
+        return rec
+    rec = replace(rec, trajectory=str(traj_path))
+    try:
+        res, _, _ = evaluate_odometry_files(gt_path, traj_path, spec.align)
+    except DataError as e:
+        # tracked, but the trajectory cannot be scored (e.g. a Sim(3) alignment of a straight-line path)
+        return replace(rec, not_scored=e.message)
+    segments = len(res.segments)
+    return replace(rec, t_rel_pct=finite_or_none(res.t_rel_pct),
+                   r_rel_deg_per_100m=finite_or_none(res.r_rel_deg_per_100m),
+                   ape_rmse_m=finite_or_none(res.ape_rmse_m), scale=float(res.scale), segments=segments,
+                   not_scored=None if segments else "no segment of 100 m")
+
+
+# ----------------------------------------------------------------------------------------- summary
+@dataclass(frozen=True)
+class MeanStd:
+    """Mean and (population) standard deviation of a value over runs; None when no run had the value."""
+
+    mean: Optional[float]
+    std: Optional[float]
+
+    def to_json(self) -> dict[str, Optional[float]]:
+        return {"mean": self.mean, "std": self.std}
+
+
+@dataclass(frozen=True)
+class ModeSummary:
+    """A mode's entry of ``summary.json``.
+
+    t_rel [%] and r_rel [deg/100 m] over the runs that did not fail; tracked share of frames, matched map
+    points per frame (MP) and FPS [Hz] averaged over every run (FPS over the runs that had one).
+    """
+
+    runs: int
+    failures: int
+    t_rel_pct: MeanStd
+    r_rel_deg_per_100m: MeanStd
+    tracked_frac: Optional[float]
+    matched_points: Optional[float]
+    fps: Optional[float]
+
+    @property
+    def all_failed(self) -> bool:
+        return self.failures == self.runs
+
+    def to_json(self) -> dict:
+        """``{"runs", "failures", "t_rel_pct": {mean, std}, "r_rel_deg_per_100m": {..}, "tracked_frac",
+        "matched_points", "fps"}``."""
+        return {"runs": self.runs, "failures": self.failures, "t_rel_pct": self.t_rel_pct.to_json(),
+                "r_rel_deg_per_100m": self.r_rel_deg_per_100m.to_json(), "tracked_frac": self.tracked_frac,
+                "matched_points": self.matched_points, "fps": self.fps}
+
+
+def summarise_mode(records: Sequence[RunRecord]) -> ModeSummary:
+    """A mode's summary of its runs' records (see :class:`ModeSummary` for what is averaged over which runs)."""
+    ok = [r for r in records if not r.failed]
+
+    def stat(key: str) -> MeanStd:
+        vals = [getattr(r, key) for r in ok if getattr(r, key) is not None]
+        return MeanStd(float(np.mean(vals)) if vals else None, float(np.std(vals)) if vals else None)
+
+    fps = [r.fps for r in records if r.fps is not None]
+    return ModeSummary(
+        runs=len(records), failures=len(records) - len(ok), t_rel_pct=stat("t_rel_pct"),
+        r_rel_deg_per_100m=stat("r_rel_deg_per_100m"),
+        tracked_frac=float(np.mean([r.tracked_frac for r in records])) if records else None,
+        matched_points=float(np.mean([r.matched_points for r in records])) if records else None,
+        fps=float(np.mean(fps)) if fps else None)
+
+
+@dataclass(frozen=True)
+class SlamSummary:
+    """``summary.json`` of ``run slam``: the sequence, where its data came from and each mode's summary."""
+
+    seq: str
+    data: str
+    modes: Mapping[str, ModeSummary]
+
+    def to_json(self) -> dict:
+        return {"seq": self.seq, "data": self.data, "modes": {m: s.to_json() for m, s in self.modes.items()}}
+
+
+# ----------------------------------------------------------------------------------------- report
+def _cell(entry: ModeSummary, records: Sequence[RunRecord] = ()) -> str:
+    """``t ± s / r ± s`` of a mode; '-' when every run failed; n/a (why) when no run could be scored."""
+    if entry.all_failed:
+        return "-"
+    t, r = entry.t_rel_pct, entry.r_rel_deg_per_100m
+    if t.mean is None:
+        why = sorted({rec.not_scored for rec in records if not rec.failed and rec.not_scored})
+        return f"n/a ({'; '.join(why) or 'not scored'})"
+    several = entry.runs - entry.failures > 1
+
+    def one(s: MeanStd) -> str:
+        return f"{s.mean:.2f}" + (f" ± {s.std:.2f}" if several else "")
+
+    return f"{one(t)} / {one(r)}"
+
+
+def _paper_cell(row: Optional[str], seq: str, table: dict) -> str:
+    if row is None:
+        return "not in the paper"
+    if seq not in table[row]["seqs"]:
+        return "n/a"
+    v = table[row]["seqs"][seq]
+    return "-" if v is None else f"{v[0]:.2f}/{v[1]:.2f}"
+
+
+def feed_note(cfg: SlamConfig) -> str:
+    """How frames were fed to ORB-SLAM, in words (for the report)."""
+    if not cfg.pace:
+        return "Frames were fed as fast as ORB-SLAM tracked them (no pacing)."
+    if cfg.pace_factor == 1.0:
+        return "Frames were fed at the sequence's rate (real time), as ORB-SLAM's KITTI examples do."
+    return (f"Frames were fed at 1/{cfg.pace_factor:g} of the sequence's rate (slam.pace_factor "
+            f"{cfg.pace_factor:g}), giving ORB-SLAM's mapping threads {cfg.pace_factor:g}x the real-time budget.")
+
+
+def markdown_summary(summary: SlamSummary, is_synthetic: bool,
+                     records: Optional[Mapping[str, Sequence[RunRecord]]] = None, feed: str = "") -> str:
+    """The paper's Table 6 layout for one sequence, the paper's KITTI numbers beside (labelled)."""
+    seq = summary.seq
+    paper = paper_table6()
+    in_paper = seq in paper["Stereo"]["seqs"]
+    lines = [f"# ORB-SLAM3 on odometry sequence {seq} (the paper's Table 6 layout)", ""]
+    lines.append(f"**Data: {summary.data}.**")
+    if is_synthetic:
+        lines.append("These numbers come from the synthetic world, not from KITTI: they are not KITTI results "
+                     "and are not comparable with the paper's columns.")
+    lines += ["", "The columns marked *paper* are the paper's numbers on real KITTI "
+              f"{'sequence ' + seq if in_paper else 'sequences 00-10 (this sequence is not among them)'} "
+              "(ORB-SLAM2, 25 runs each; Table 6), printed beside for reference only.", ""]
+    head = ["t_rel (%) / r_rel (deg/100m)", f"{seq}: this run (mean ± std)", "failed runs", "tracked frames",
+            "MP", "FPS", f"paper: KITTI {seq}" if in_paper else "paper", "paper: MP"]
+    rows = []
+    for name, entry in summary.modes.items():
+        spec = MODES[name]
+        mp = paper[spec.paper_row]["mp"] if spec.paper_row else "-"
+        tracked = "n/a" if entry.tracked_frac is None else f"{100 * entry.tracked_frac:.1f}%"
+        rows.append([spec.label, _cell(entry, (records or {}).get(name, ())), f"{entry.failures}/{entry.runs}",
+                     tracked, _fmt(entry.matched_points, 0), _fmt(entry.fps, 1),
+                     _paper_cell(spec.paper_row, seq, paper), str(mp)])
+    rows.append(["+DeepLiDARD", "not run here", "", "", "", "", _paper_cell("+DeepLiDARD", seq, paper),
+                 str(paper["+DeepLiDARD"]["mp"])])
+    lines.append(markdown_table(head, rows))
+    lines += ["", "'-' denotes tracking failure (every run failed). A run fails when ORB-SLAM crashes, never "
+              "initialises or is lost for more than the configured share of frames (`slam.max_lost_frac`). "
+              "t_rel / r_rel: the KITTI odometry devkit's errors over segments of 100-800 m, mean (± std) over "
+              "the runs that did not fail; monocular after a Sim(3) alignment, the others without alignment. "
+              "Tracked frames, MP (mean tracked map points per frame) and FPS (1 / mean track time) are means "
+              "over every run. ORB-SLAM3 here, ORB-SLAM2 in the paper." + (" " + feed if feed else "")]
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["ModeSpec", "MODES", "paper_table6", "RunRecord", "score_run", "MeanStd", "ModeSummary",
+           "summarise_mode", "SlamSummary", "feed_note", "markdown_summary"]

@@ -1,0 +1,31 @@
+"""Fixtures of the run-command tests: a completion unit that predicts the pseudo depth, the real object frames."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+from pipeline.completion.model import DCU
+from pipeline.torchutil import save_checkpoint
+
+
+@pytest.fixture
+def zero_residual(tmp_path):
+    """A completion checkpoint whose residual head is zero: it predicts the pseudo depth exactly."""
+    m = DCU(width=0.05)
+    p = tmp_path / "zero.pt"
+    save_checkpoint(p, m, {**m.hparams, "rectification": True, "rectify_threshold_m": 1.0})
+    return p
+
+
+@pytest.fixture
+def tree(kitti_samples, tmp_path):
+    """A temporary object tree holding the 6 real frames, the real split files and the real 2D detections."""
+    src = kitti_samples / "object"
+    root = tmp_path / "object"
+    for d in ("calib", "image_2", "label_2", "velodyne"):
+        shutil.copytree(src / "training" / d, root / "training" / d)
+    shutil.copytree(src / "ImageSets", root / "ImageSets")
+    shutil.copytree(src / "rgb_detections", root / "rgb_detections")
+    return root
