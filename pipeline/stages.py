@@ -18,9 +18,11 @@ Per-frame work goes through :func:`map_frames`: it takes ``--workers N`` process
 frames ``i, i+N, i+2N, ...``), skips frames that are done, and shows a progress bar.
 
 Input fingerprints are file sizes and modification times (``fingerprint="stat"``), or content hashes
-(``"sha256"``). On the default synthetic world's 400 object frames (1.9 GB of scans, images, calibration),
-``stat`` takes milliseconds and ``sha256`` seconds (``make bench``: ``fingerprint_*``); a re-rendered or
-rewritten tree always gets new modification times, so ``stat`` is the default.
+(``"sha256"``). Measured (``make bench``: ``fingerprint_*``) on the default synthetic world's 400 object frames
+(1,600 files, 1.06 GB: calibration, left image, scan, labels) on the 2-core development machine: ``stat`` 0.04 s,
+``sha256`` 8.5 s, 200 times more, paid on every rerun of every stage. A re-rendered or rewritten tree always
+gets new modification times, so ``stat`` is the default; ``sha256`` is there for trees copied with their times
+kept.
 """
 
 from __future__ import annotations
