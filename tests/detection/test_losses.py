@@ -14,12 +14,8 @@ MEAN = torch.from_numpy(MEAN_SIZE_LWH).float()
 
 
 @pytest.fixture
-def one_thread():
-    """Torch on one thread: on a shared 2-core machine intra-op threads slow small models down 20x."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+def one_thread(one_torch_thread):
+    """Torch on one thread (the shared fixture)."""
 
 
 def _targets(b=4, n=16, seed=0) -> Targets:

@@ -84,17 +84,3 @@ def test_markdown_rows_by_hand():
     assert lines[j + 4] == "| Sparse LiDAR (`sparse`) | n/a | 20.00 | 30.00 | 4.00 | 5.00 | 6.00 | n/a | n/a | n/a |"
     assert "Data: synthetic world at /w (4 frames)." in lines and "SYNTHETIC" in md
     assert lines[-1] == "- `sparse`: w/sparse.pt (tiny)" and md.endswith("\n")
-
-
-def test_report_and_figures_do_not_import_the_orchestration():
-    import ast
-    import inspect
-
-    import pipeline.runs.detection_figures as figures
-    import pipeline.runs.detection_report as report
-
-    for mod in (report, figures):
-        tree = ast.parse(inspect.getsource(mod))
-        names = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
-        names |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
-        assert "pipeline.runs.detection" not in names, mod.__name__

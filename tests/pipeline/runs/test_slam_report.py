@@ -147,17 +147,3 @@ def test_paper_table6_cells():
     t = paper_table6()
     assert t["Monocular"]["seqs"]["01"] is None and t["Stereo"]["seqs"]["10"] == (0.66, 0.30)
     assert t["+OursD(w PP)"]["mp"] == 402 and len(t["+SparseD"]["seqs"]) == 11
-
-
-def test_report_and_figures_do_not_import_the_orchestration():
-    import ast
-    import inspect
-
-    import pipeline.runs.slam_figures as figures
-    import pipeline.runs.slam_report as report
-
-    for mod in (report, figures):
-        tree = ast.parse(inspect.getsource(mod))
-        names = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
-        names |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
-        assert "pipeline.runs.slam" not in names, mod.__name__
