@@ -382,9 +382,9 @@ class FrameStage:
     def record_path(self, key: str) -> Path:
         return _record_path(self.out_dir, key)
 
-    def open(self) -> None:
+    def open(self) -> dict:
         """Make the folder this identity's: keep it when its identity matches (resume), else clear or refuse;
-        remove the temporaries that killed writers left in it."""
+        remove the temporaries that killed writers left in it. Returns the identity."""
         out = Path(self.out_dir)
         ident = self.identity()
         stamp = out / STAGE_IDENTITY
@@ -405,6 +405,7 @@ class FrameStage:
             log.info("stage %s: removed %d temporaries of a killed run", self.name, removed)
         if old != ident:
             write_text_atomic(stamp, json.dumps(ident, indent=2, sort_keys=True) + "\n")
+        return ident
 
     def run(self, fn: Callable[[T], Any], items: Sequence[T], *, key: Callable[[T], str],
             inputs: Callable[[T], Sequence[Path]], outputs: Callable[[T], Sequence[Path]] = lambda it: (),
@@ -417,33 +418,35 @@ class FrameStage:
         writes. With ``workers > 1`` every callable must be picklable (top-level functions, partials, methods
         of frozen dataclasses).
         """
-        self.open()
+        ident = self.open()
         task = _FrameTask(fn, str(self.out_dir), key, inputs, self.fingerprint)
         ran = map_frames(task, items, workers=workers, shard=shard,
-                         done=lambda it: self._done(it, key, inputs, outputs), desc=desc or self.name,
+                         done=lambda it: self._record(it, key, inputs, outputs) is not None, desc=desc or self.name,
                          progress=progress, size=size)
         records = {}
         for it in items:
-            if self._done(it, key, inputs, outputs):
-                records[key(it)] = read_json(self.record_path(key(it)))["result"]
+            rec = self._record(it, key, inputs, outputs)
+            if rec is not None:
+                records[key(it)] = rec["result"]
         complete = len(records) == len(items)
         manifest = Path(self.out_dir) / MANIFEST
         if complete and (ran or not manifest.is_file()):  # rewritten only when the outputs change
             write_text_atomic(manifest, json.dumps(
-                {"stage": self.name, "status": "complete", "frames": len(items), "identity": self.identity(),
+                {"stage": self.name, "status": "complete", "frames": len(items), "identity": ident,
                  "finished": _now()}, indent=2, sort_keys=True) + "\n")
         return FrameStageResult(Path(self.out_dir), records, complete, len(items) - len(records), len(ran))
 
-    def _done(self, it, key, inputs, outputs) -> bool:
+    def _record(self, it, key, inputs, outputs) -> Optional[dict]:
+        """The item's record when the item is done (same input fingerprint, every output there), else None."""
         rec = read_json(self.record_path(key(it)))
         if rec is None or rec.get("key") != key(it):
-            return False
+            return None
         try:
             if rec.get("inputs") != files_fingerprint(inputs(it), self.fingerprint):
-                return False
+                return None
         except DataError:
-            return False
-        return all(Path(p).is_file() for p in outputs(it))
+            return None
+        return rec if all(Path(p).is_file() for p in outputs(it)) else None
 
 
 @dataclass(frozen=True)

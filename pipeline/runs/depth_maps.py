@@ -100,7 +100,7 @@ class DepthMapJob:
         return Path(self.root) / self.group
 
     def path(self, kind: str, key: str) -> Path:
-        return self.stage_dir / kind / f"{key}.png"
+        return map_folder(self.root, kind) / f"{key}.png"
 
     def key(self, item: DepthItem) -> str:
         return item.key
@@ -135,6 +135,11 @@ class DepthMapJob:
 
 
 # ----------------------------------------------------------------------------------------- the stages
+def map_folder(root: Path, kind: str) -> Path:
+    """The folder below ``root`` that holds the maps of ``kind`` (``<group>/<kind>/<key>.png``)."""
+    return Path(root) / GROUP_OF[kind] / kind
+
+
 @dataclass(frozen=True)
 class DepthMaps:
     """Where the maps of each kind lie once made: ``folder(kind) / <key>.png``; ``complete`` over all frames."""
@@ -144,7 +149,7 @@ class DepthMaps:
     density: dict
 
     def folder(self, kind: str) -> Path:
-        return self.root / GROUP_OF[kind] / kind
+        return map_folder(self.root, kind)
 
     def path(self, kind: str, key: str) -> Path:
         return self.folder(kind) / f"{key}.png"
@@ -187,11 +192,5 @@ def ensure_depth_maps(items: Sequence[DepthItem], kinds: Sequence[str], root: Pa
     return DepthMaps(Path(root), complete, density)
 
 
-def map_stage_identity(kind: str, root: Path, data_root: Path, cfg: CompletionConfig,
-                       weights: Optional[Path] = None) -> dict:
-    """The identity of the stage that makes ``kind`` (what a consumer of those maps depends on)."""
-    return depth_map_stage(GROUP_OF[kind], Path(root), data_root, cfg, weights)[0].identity()
-
-
 __all__ = ["DEPTH_KINDS", "NETWORK_KINDS", "DepthItem", "DepthMapJob", "DepthMaps", "completion_weights",
-           "completer", "depth_map_stage", "ensure_depth_maps", "map_stage_identity", "sparse_depth"]
+           "completer", "depth_map_stage", "ensure_depth_maps", "map_folder", "sparse_depth"]

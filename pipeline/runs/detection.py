@@ -49,7 +49,14 @@ from pipeline.errors import DataError
 from pipeline.fsutil import write_text_atomic
 from pipeline.kitti.layouts import ObjectFrame, ObjectLayout
 from pipeline.runs.common import DataSource, add_run_args, resolve_data
-from pipeline.runs.depth_maps import NETWORK_KINDS, DepthItem, DepthMaps, completion_weights, ensure_depth_maps
+from pipeline.runs.depth_maps import (
+    NETWORK_KINDS,
+    DepthItem,
+    DepthMaps,
+    completion_weights,
+    ensure_depth_maps,
+    map_folder,
+)
 from pipeline.runs.detection_figures import write_figures
 from pipeline.runs.detection_report import CLASSES, DetectionSummary, ap_block, markdown_summary
 from pipeline.stages import Shard
@@ -229,14 +236,13 @@ def frustum_stage(split: str, name: str, frames: Sequence[ObjectFrame], cfg: Exp
     """
     from detection.export import read_shard, shard_path, write_fpointnet_pickle, write_shard
     from detection.frustum import FrustumSet
-    from pipeline.fsutil import fsync_dir
     from pipeline.stages import FrameStage
 
     dc = cfg.detection
     source, policy = input_source(name, dc)
     labelled = detections is None
     stage_dir = out / "detection" / "frustums" / split / name
-    depth_dir = None if source == "sparse" else DepthMaps(out / "detection" / "depth", False, {}).folder(source)
+    depth_dir = None if source == "sparse" else map_folder(out / "detection" / "depth", source)
     job = FrustumJob(source, policy, int(n_points), None if depth_dir is None else str(depth_dir), labelled,
                      dc.jitter, dc.augment_per_box, dc.min_box_height_px, dc.min_points, dc.seed,
                      frames_dir=str(stage_dir / "frames"),
@@ -258,7 +264,6 @@ def frustum_stage(split: str, name: str, frames: Sequence[ObjectFrame], cfg: Exp
         fs = FrustumSet.concat(sets) if sets else FrustumSet.empty(n_points, labelled, source, policy)
         write_shard(shard_file, fs)
         write_text_atomic(listed, ids)
-        fsync_dir(stage_dir)
     fs = read_shard(shard_file)
     if export_pickle:
         pk = shard_file.with_suffix(".pickle")
