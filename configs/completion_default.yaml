@@ -1,8 +1,10 @@
-# The embedded default's completion model, sized for 2 CPU cores: a light DCU (width 0.125, ~0.76 M
-# parameters) on 256x128 crops below the top 100 rows, with the paper's schedule compressed to 36 epochs
-# (Adam 1e-3, halved every 6 epochs after 18). Everything else as the paper. The shipped weights
-# pipeline/weights/completion_default.pt were produced with:
-#   pipeline train completion --config configs/completion_default.yaml
+# The embedded default's completion model, sized for 2 CPU cores (about 2.5 h there): a DCU at width 0.25
+# (3.0 M parameters) on 256x128 crops below the top 100 rows, two crops per frame and epoch, batch 4, Adam 1e-3
+# for 14 epochs, then halved every 4, 34 epochs. The last train drive (50 frames) is held out: the learning
+# curve (RMSE / MAE on 8 of its frames after every epoch) is measured there, never on val. Everything else as
+# the paper. Why these values: pipeline/weights/README.md. The shipped pipeline/weights/completion_default.pt
+# was produced with:
+#   OMP_NUM_THREADS=2 pipeline train completion --config configs/completion_default.yaml
 name: completion_default
 data:
   synth_preset: default
@@ -10,7 +12,7 @@ data:
 run:
   seed: 0
 completion:
-  width: 0.125
+  width: 0.25
   rectification: true
   structural_loss: true
   residual: true
@@ -19,9 +21,13 @@ completion:
   crop_h: 128
   crop_w: 256
   top_crop: 100
+  crops_per_frame: 2
   batch_size: 4
-  epochs: 36
+  epochs: 34
   lr: 0.001
-  lr_hold_epochs: 18
-  lr_step_epochs: 6
+  lr_hold_epochs: 14
+  lr_step_epochs: 4
+  holdout_drives: 1
+  holdout_eval_frames: 8
+  min_depth_m: 2.0
   device: auto

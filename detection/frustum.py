@@ -284,6 +284,20 @@ class FrustumSet:
         """F-PointNet's stored angles (F,) ``-atan2(z, x) = rot_angle - pi/2``."""
         return self.rot_angle - np.pi / 2
 
+    def depth_fill(self) -> dict[str, dict[str, Optional[float]]]:
+        """Per type: how many frustums, the share of them holding depth-map points (any of the N points not from
+        the scan) and, over those, the mean share of depth-map points among the N (None where undefined)."""
+        out: dict[str, dict[str, Optional[float]]] = {}
+        dense = ~self.from_sparse
+        got = dense.any(axis=1)
+        share = dense.mean(axis=1) if self.n_points else np.zeros(len(self))
+        for t in np.unique(self.types):
+            sel = self.types == t
+            n = int(sel.sum())
+            out[str(t)] = {"frustums": n, "received_share": float(got[sel].mean()) if n else None,
+                           "mean_point_share": float(share[sel & got].mean()) if (sel & got).any() else None}
+        return out
+
     def points_frustum(self) -> np.ndarray:
         """(F, N, 4) float32: points rotated into each frustum's frame, intensity kept."""
         out = self.points_rect.copy()

@@ -16,6 +16,12 @@ then BatchNorm, then ReLU):
   (NS), size residuals normalised by the cluster mean size (NS x 3); NH = 12, NS = 8 (see :func:`output_layout`).
 
 The box centre is the box net's 3 outputs plus the stage-1 centre (mask centroid + T-Net residual).
+
+Computation: the shared MLPs keep their ``Conv1d`` parameters (the checkpoint layout) but run as matrix
+products on point rows, (B * N, C), with BatchNorm over the rows: the same arithmetic as a 1x1 convolution over
+(B, C, N) without transposes. The first layer of the segmentation head applies its weight to the point
+feature and to the (per frustum) global feature + one-hot separately and adds them, instead of concatenating
+the global feature to every point: the same result with 17 times fewer multiplications in that layer.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ from typing import Optional
 import numpy as np
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 from detection.boxes import MEAN_SIZE_LWH, NUM_HEADING_BIN
 from pipeline.errors import DataError
@@ -82,6 +89,24 @@ def _conv(cin: int, cout: int) -> nn.Sequential:
 
 def _fc(cin: int, cout: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(cin, cout), nn.BatchNorm1d(cout), nn.ReLU(inplace=True))
+
+
+def _point_layer(layer: nn.Sequential, rows: torch.Tensor, add: Optional[torch.Tensor] = None) -> torch.Tensor:
+    """One shared-MLP layer (Conv1d 1x1 [-BN-ReLU]) on point rows (R, C_in) -> (R, C_out)."""
+    conv = layer[0] if isinstance(layer, nn.Sequential) else layer
+    y = F.linear(rows, conv.weight[:, :, 0], conv.bias)
+    if add is not None:
+        y = y + add
+    if isinstance(layer, nn.Sequential):
+        y = F.relu(layer[1](y), inplace=True)
+    return y
+
+
+def _point_mlp(layers: nn.Sequential, rows: torch.Tensor) -> torch.Tensor:
+    """A shared MLP (Conv1d layers, dropout passed through as a module) on point rows (R, C)."""
+    for layer in layers:
+        rows = layer(rows) if isinstance(layer, nn.Dropout) else _point_layer(layer, rows)
+    return rows
 
 
 def gather_object_points(points: torch.Tensor, mask: torch.Tensor, m: int,
@@ -156,25 +181,30 @@ class FPointNetV1(nn.Module):
             raise ValueError(f"points must be (B, N, {self.in_channels}), got {tuple(points.shape)}")
         if one_hot.shape != (points.shape[0], self.n_classes):
             raise ValueError(f"one_hot must be ({points.shape[0]}, {self.n_classes}), got {tuple(one_hot.shape)}")
-        b, n, _ = points.shape
-        x = points.transpose(1, 2)  # (B, C, N)
-        point_feat = self.seg_point(x)
-        global_feat = torch.amax(self.seg_global(point_feat), dim=2)  # (B, 1024w)
-        g = torch.cat([global_feat, one_hot], dim=1)[:, :, None].expand(-1, -1, n)
-        mask_logits = self.seg_head(torch.cat([point_feat, g], dim=1)).transpose(1, 2)  # (B, N, 2)
+        b, n, c = points.shape
+        m = self.n_object_points
+        point_feat = _point_mlp(self.seg_point, points.reshape(b * n, c))  # (B N, 64w)
+        global_feat = _point_mlp(self.seg_global, point_feat).reshape(b, n, -1).max(dim=1).values  # (B, 1024w)
+        # seg head layer 1 on concat(point, global, one-hot): the global part once per frustum, added per point
+        first = self.seg_head[0][0]
+        cp = point_feat.shape[1]
+        g = F.linear(torch.cat([global_feat, one_hot.to(global_feat.dtype)], dim=1), first.weight[:, cp:, 0])
+        h = F.linear(point_feat, first.weight[:, :cp, 0], first.bias).reshape(b, n, -1).add_(g[:, None, :])
+        h = F.relu(self.seg_head[0][1](h.reshape(b * n, -1)), inplace=True)
+        mask_logits = _point_mlp(self.seg_head[1:], h).reshape(b, n, 2)
 
         mask = mask_logits[..., 1] > mask_logits[..., 0]
         xyz = points[..., :3]
         mf = mask.to(xyz.dtype)[..., None]
         mask_center = (xyz * mf).sum(dim=1) / mf.sum(dim=1).clamp(min=1.0)
-        obj = gather_object_points(xyz - mask_center[:, None, :], mask, self.n_object_points, generator)
+        obj = gather_object_points(xyz - mask_center[:, None, :], mask, m, generator)
 
-        t = torch.amax(self.tnet_conv(obj.transpose(1, 2)), dim=2)
+        t = _point_mlp(self.tnet_conv, obj.reshape(b * m, 3)).reshape(b, m, -1).max(dim=1).values
         center_delta = self.tnet_fc(torch.cat([t, one_hot], dim=1))
         stage1_center = mask_center + center_delta
         obj = obj - center_delta[:, None, :]
 
-        f = torch.amax(self.box_conv(obj.transpose(1, 2)), dim=2)
+        f = _point_mlp(self.box_conv, obj.reshape(b * m, 3)).reshape(b, m, -1).max(dim=1).values
         box = self.box_fc(torch.cat([f, one_hot], dim=1))
         lay = output_layout(self.num_heading_bins, self.num_size_clusters)
         h_norm = box[:, lay["heading_residuals"]]

@@ -30,13 +30,13 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset
-from torch.utils.data.distributed import DistributedSampler
 
 from detection.boxes import DETECT_CLASSES, MEAN_SIZE_LWH, angle_to_class, class_to_angle, encode_boxes, one_hot
 from detection.frustum import FrustumSet
 from detection.losses import LossWeights, Targets, fpointnet_loss
 from detection.model import FPointNetV1
+from detection.sampling import batches, epoch_order, rank_slice
+from detection.stopping import StopDecision, plateau_decision
 from pipeline import torchutil
 from pipeline.errors import DataError
 
@@ -67,6 +67,10 @@ class TrainConfig:
     num_workers: int = 0
     device: str = "auto"
     classes: tuple[str, ...] = DETECT_CLASSES
+    class_balance: float = 0.0
+    patience: int = 0
+    min_delta: float = 0.0
+    min_epochs: int = 1
 
     def lr_at(self, epoch: int) -> float:
         """Learning rate of (0-based) ``epoch``."""
@@ -74,11 +78,13 @@ class TrainConfig:
 
 
 # The TrainConfig fields that shape the trained weights; last.pt is resumed only when they (and the frustums)
-# match. Left out on purpose: ``epochs`` (more epochs on the same settings continue the run; the lr schedule does
-# not depend on the total), ``device`` (where the same arithmetic runs) and ``num_workers`` (loader processes;
-# augmentation is seeded per (seed, epoch, sample)).
+# match. Left out on purpose: ``epochs`` (the cap: more epochs on the same settings continue the run; the lr
+# schedule does not depend on the total), ``patience`` / ``min_delta`` / ``min_epochs`` (when to stop and which
+# epoch to keep; the epochs themselves are the same), ``device`` (where the same arithmetic runs) and
+# ``num_workers`` (kept for the config's sake: batches are cut from memory).
 TRAIN_KEYS = ("width", "n_points", "n_object_points", "batch_size", "lr", "lr_decay", "decay_every", "min_lr",
-              "weight_decay", "flip", "shift", "shift_sigma", "shift_max", "dropout", "seed", "classes")
+              "weight_decay", "flip", "shift", "shift_sigma", "shift_max", "dropout", "seed", "classes",
+              "class_balance")
 
 
 def frustum_digest(frustums: FrustumSet) -> str:
@@ -102,11 +108,14 @@ def training_settings(cfg: TrainConfig, data: Optional[str] = None) -> dict[str,
     return values
 
 
-class FrustumDataset(Dataset):
-    """Training samples of a labelled :class:`FrustumSet`: frustum-frame points, one-hot, seg label, box targets.
+class FrustumDataset:
+    """Training samples of a labelled :class:`FrustumSet` as tensors: frustum-frame points, one-hot, seg label and
+    box targets, augmented a batch at a time.
 
-    ``augment`` applies flip / shift with a generator seeded by (seed, epoch, index), so an epoch is
-    reproducible on any number of ranks; call :meth:`set_epoch` before each epoch.
+    Augmentation (``augment``) of the sample at position q of an epoch's order uses the q-th entries of arrays
+    drawn from (seed, epoch), so an epoch is the same on any number of ranks and a frustum drawn twice in a
+    class-balanced epoch gets two augmentations; call :meth:`set_epoch` before each epoch. ``ds[i]`` is sample
+    i at position i (numpy arrays), as a plain epoch in file order would give it.
     """
 
     def __init__(self, frustums: FrustumSet, classes: tuple[str, ...] = DETECT_CLASSES, augment: bool = False,
@@ -115,13 +124,18 @@ class FrustumDataset(Dataset):
             raise DataError("training needs frustums with ground truth (seg labels and 3D boxes)")
         if len(frustums) == 0:
             raise DataError("no training frustums")
-        self.points = frustums.points_frustum()
-        self.one_hot = one_hot(list(frustums.types), classes)
-        self.seg = frustums.seg_label.astype(np.int64)
         b = frustums.box3d
-        self.targets = encode_boxes(list(frustums.types), b[:, 0:3], b[:, 3:6], b[:, 6], frustums.rot_angle)
-        self.heading = class_to_angle(self.targets.heading_class, self.targets.heading_residual, wrap=False)
+        targets = encode_boxes(list(frustums.types), b[:, 0:3], b[:, 3:6], b[:, 6], frustums.rot_angle)
+        self.types = np.asarray(frustums.types)
+        self.points = torch.from_numpy(np.ascontiguousarray(frustums.points_frustum(), dtype=np.float32))
+        self.one_hot = torch.from_numpy(np.asarray(one_hot(list(frustums.types), classes), dtype=np.float32))
+        self.seg = torch.from_numpy(frustums.seg_label.astype(np.int64))
+        self.center = torch.from_numpy(targets.center.astype(np.float32))
+        self.heading = class_to_angle(targets.heading_class, targets.heading_residual, wrap=False)
+        self.size_class = torch.from_numpy(targets.size_class.astype(np.int64))
+        self.size_residual = torch.from_numpy(targets.size_residual.astype(np.float32))
         self.augment, self.cfg, self.epoch = augment, cfg, 0
+        self._draws: Optional[tuple[int, np.ndarray, np.ndarray]] = None
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = int(epoch)
@@ -129,27 +143,42 @@ class FrustumDataset(Dataset):
     def __len__(self) -> int:
         return int(self.points.shape[0])
 
-    def __getitem__(self, i: int) -> dict[str, np.ndarray]:
-        pts = self.points[i].copy()
-        centre = self.targets.center[i].copy()
-        heading = float(self.heading[i])
+    def _augmentation(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(flip?, shift fraction) of the epoch's positions."""
+        n = len(self)
+        if self._draws is None or self._draws[0] != self.epoch:
+            rng = np.random.default_rng([self.cfg.seed, self.epoch, 104729])
+            self._draws = (self.epoch, rng.random(n) < 0.5,
+                           np.clip(rng.normal(0.0, self.cfg.shift_sigma, n), -self.cfg.shift_max, self.cfg.shift_max))
+        _, flip, shift = self._draws
+        pos = np.asarray(positions) % n  # a draw with replacement has as many positions as samples
+        return (flip[pos] if self.cfg.flip else np.zeros(pos.size, bool)), \
+            (shift[pos] if self.cfg.shift else np.zeros(pos.size))
+
+    def batch(self, indices: np.ndarray, positions: Optional[np.ndarray] = None) -> dict[str, torch.Tensor]:
+        """The samples ``indices`` (B,) at epoch ``positions`` (default: the indices) as batched tensors."""
+        idx = torch.as_tensor(np.asarray(indices, dtype=np.int64))
+        pts = self.points[idx].clone()
+        centre = self.center[idx].clone()
+        heading = self.heading[idx.numpy()].copy()
         if self.augment:
-            rng = np.random.default_rng([self.cfg.seed, self.epoch, i])
-            if self.cfg.flip and rng.random() < 0.5:
-                pts[:, 0] *= -1
-                centre[0] *= -1
-                heading = np.pi - heading
-            if self.cfg.shift:
-                d = float(np.hypot(centre[0], centre[2]))
-                s = d * float(np.clip(rng.normal(0, self.cfg.shift_sigma), -self.cfg.shift_max, self.cfg.shift_max))
-                pts[:, 2] += s
-                centre[2] += s
-        hcls, hres = angle_to_class(np.array([heading]))
-        return {
-            "points": pts.astype(np.float32), "one_hot": self.one_hot[i], "mask_label": self.seg[i],
-            "center": centre.astype(np.float32), "heading_class": hcls[0], "heading_residual": np.float32(hres[0]),
-            "size_class": self.targets.size_class[i], "size_residual": self.targets.size_residual[i].astype(np.float32),
-        }
+            flip, shift = self._augmentation(indices if positions is None else positions)
+            f = torch.from_numpy(flip)
+            sign = torch.where(f, -1.0, 1.0)
+            pts[..., 0] *= sign[:, None]
+            centre[:, 0] *= sign
+            heading = np.where(flip, np.pi - heading, heading)
+            d = torch.hypot(centre[:, 0], centre[:, 2])
+            s = d * torch.from_numpy(shift.astype(np.float32))
+            pts[..., 2] += s[:, None]
+            centre[:, 2] += s
+        hcls, hres = angle_to_class(heading)
+        return {"points": pts, "one_hot": self.one_hot[idx], "mask_label": self.seg[idx], "center": centre,
+                "heading_class": torch.from_numpy(hcls), "heading_residual": torch.from_numpy(hres.astype(np.float32)),
+                "size_class": self.size_class[idx], "size_residual": self.size_residual[idx]}
+
+    def __getitem__(self, i: int) -> dict[str, np.ndarray]:
+        return {k: v[0].numpy() for k, v in self.batch(np.array([i])).items()}
 
 
 def batch_targets(batch: dict[str, torch.Tensor], device: torch.device) -> Targets:
@@ -214,10 +243,11 @@ def load_model(path: os.PathLike | str, classes: tuple[str, ...] = DETECT_CLASSE
 # ----------------------------------------------------------------------------------------- loop
 @dataclass
 class TrainResult:
-    """What a training run did: epochs trained in this call, per-epoch mean losses, the last checkpoint.
+    """What a training run did: epochs trained in this call, per-epoch records, the last checkpoint, the kept model.
 
-    ``data`` is the digest of the training frustums (:func:`frustum_digest`): pass it as ``data=`` to
-    :func:`save_checkpoint` so that exported weights carry the same ``train_hash`` as ``last.pt``.
+    ``model`` holds the weights of ``best_epoch`` (the lowest held-out loss) when a held-out set was given, else
+    of the last epoch. ``data`` is the digest of the training frustums (:func:`frustum_digest`): pass it as
+    ``data=`` to :func:`save_checkpoint` so that exported weights carry the same ``train_hash`` as ``last.pt``.
     """
 
     model: FPointNetV1
@@ -225,33 +255,43 @@ class TrainResult:
     history: list[dict] = field(default_factory=list)
     checkpoint: Optional[Path] = None
     data: Optional[str] = None
+    best_epoch: Optional[int] = None
+    stop_reason: str = ""
 
 
-def make_loader(ds: Dataset, cfg: TrainConfig, env: torchutil.DistEnv) -> tuple[DataLoader, Optional[DistributedSampler]]:
-    """The training loader of this rank: ``cfg.batch_size`` is the global batch, split over ``env.world_size``.
+def epoch_batches(ds: FrustumDataset, cfg: TrainConfig, env: torchutil.DistEnv, epoch: int
+                  ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """This rank's batches of an epoch as (sample indices, epoch positions); ``cfg.batch_size`` is the global batch.
 
-    Each rank loads :func:`pipeline.torchutil.per_rank_batch` frustums per step (at least 2: BatchNorm); the last
-    partial batch is dropped when the rank has more samples than one batch.
+    The epoch order is :func:`detection.sampling.epoch_order` (``cfg.class_balance``); each rank takes its slice
+    and cuts it into :func:`pipeline.torchutil.per_rank_batch` samples (at least 2: BatchNorm), dropping the last
+    partial batch when the rank has more samples than one batch.
     """
-    batch = torchutil.per_rank_batch(cfg.batch_size, env.world_size, min_per_rank=2)
-    sampler = DistributedSampler(ds, env.world_size, env.rank, shuffle=True, seed=cfg.seed, drop_last=False) \
-        if env.distributed else None
-    per_rank = len(sampler) if sampler is not None else len(ds)
-    gen = torch.Generator().manual_seed(cfg.seed)
-    loader = DataLoader(ds, batch_size=batch, shuffle=sampler is None, sampler=sampler, drop_last=per_rank > batch,
-                        num_workers=cfg.num_workers, generator=gen)
-    return loader, sampler
+    per_rank = torchutil.per_rank_batch(cfg.batch_size, env.world_size, min_per_rank=2)
+    order = epoch_order(ds.types, cfg.class_balance, cfg.seed, epoch)
+    mine = rank_slice(np.arange(order.size), env.rank, env.world_size) if env.distributed else np.arange(order.size)
+    return [(order[q], q) for q in batches(mine, per_rank, drop_last=mine.size > per_rank)]
+
+
+def _stop(history: list[dict], cfg: TrainConfig, holdout: bool) -> StopDecision:
+    if not holdout:
+        done = len(history) >= cfg.epochs
+        return StopDecision(done, len(history) - 1 if history else None, "reached the cap" if done else "")
+    return plateau_decision([h.get("holdout_loss", float("nan")) for h in history], cfg.patience, cfg.min_delta,
+                            cfg.epochs, cfg.min_epochs)
 
 
 def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike | str] = None, *,
-          val_set: Optional[FrustumSet] = None, resume: bool = True,
+          holdout_set: Optional[FrustumSet] = None, resume: bool = True,
           log: Optional[Callable[[str], None]] = None, loss_weights: LossWeights = LossWeights()) -> TrainResult:
-    """Train F-PointNet v1 on ``train_set`` (labelled frustums) for ``cfg.epochs`` epochs.
+    """Train F-PointNet v1 on ``train_set`` (labelled frustums) for at most ``cfg.epochs`` epochs.
 
-    With ``out_dir``, writes ``out_dir/last.pt`` after each epoch and, when ``resume``, resumes from it if it was
-    made with the same settings and frustums (module docstring; otherwise it starts over and logs why). With
-    ``val_set`` (labelled), each epoch's history also holds the mean validation loss (eval mode, no augmentation).
-    ``cfg.batch_size`` is the global batch over all ranks.
+    With ``holdout_set`` (labelled frustums of train-split frames kept out of ``train_set``), each epoch records
+    its class-balanced held-out loss (:func:`evaluate_loss`), training stops on a plateau of it
+    (:mod:`detection.stopping`, ``cfg.patience`` / ``cfg.min_delta``) and the best epoch's weights are kept
+    (``best.pt``). With ``out_dir``, writes ``out_dir/last.pt`` after each epoch and, when ``resume``, resumes
+    from it if it was made with the same settings and frustums (module docstring; otherwise it starts over and
+    logs why). ``cfg.batch_size`` is the global batch over all ranks.
     """
     if train_set.n_points != cfg.n_points:
         raise DataError(f"training frustums hold {train_set.n_points} points, the model is set for {cfg.n_points}: "
@@ -264,7 +304,7 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
     torch.manual_seed(cfg.seed + rank)
     try:
         ds = FrustumDataset(train_set, cfg.classes, augment=True, cfg=cfg)
-        loader, sampler = make_loader(ds, cfg, env)
+        epoch_batches(ds, cfg, env, 0)  # the batch split is checked before any work
         data = frustum_digest(train_set)
         settings = training_settings(cfg, data)
         model = FPointNetV1(cfg.width, cfg.n_points, cfg.n_object_points, n_classes=len(cfg.classes),
@@ -273,6 +313,7 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
         history: list[dict] = []
         start = 0
         ckpt = Path(out_dir) / "last.pt" if out_dir is not None else None
+        best_path = Path(out_dir) / "best.pt" if out_dir is not None else None
         state = None
         if ckpt is not None and resume:
             state = torchutil.resume_state(ckpt, torchutil.training_hash(settings), device,
@@ -285,22 +326,24 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
             start, history = int(state["meta"]["epoch"]) + 1, list(state["meta"].get("history", []))
             if log and rank == 0:
                 log(f"resumed from {ckpt} at epoch {start}")
+        holdout = holdout_set is not None and len(holdout_set) > 0
+        best_state = None
         net = torch.nn.parallel.DistributedDataParallel(
             model, device_ids=[device.index] if device.type == "cuda" else None) if world > 1 else model
         mean_sizes = model.mean_sizes
-        for epoch in range(start, cfg.epochs):
+        decision = _stop(history, cfg, holdout)
+        epochs_run = 0
+        epoch = start
+        while not decision.stop:
             t0 = time.perf_counter()
             for g in opt.param_groups:
                 g["lr"] = cfg.lr_at(epoch)
             ds.set_epoch(epoch)
-            if sampler is not None:
-                sampler.set_epoch(epoch)
             net.train()
             sums: dict[str, float] = {}
             n_batches = 0
-            for batch in loader:
-                if batch["points"].shape[0] < 2:  # BatchNorm needs two samples
-                    continue
+            for idx, pos in epoch_batches(ds, cfg, env, epoch):
+                batch = ds.batch(idx, pos)
                 out = net(batch["points"].to(device), batch["one_hot"].to(device))
                 terms = fpointnet_loss(out, batch_targets(batch, device), mean_sizes, loss_weights)
                 opt.zero_grad(set_to_none=True)
@@ -310,35 +353,63 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
                     sums[k] = sums.get(k, 0.0) + v
                 n_batches += 1
             rec = {k: torchutil.all_reduce_mean(v / max(1, n_batches), device) for k, v in sums.items()}
-            rec.update(epoch=epoch, lr=cfg.lr_at(epoch), seconds=time.perf_counter() - t0, batches=n_batches)
-            if val_set is not None:
-                rec["val_total"] = evaluate_loss(model, val_set, cfg, device, loss_weights)
+            rec.update(epoch=epoch, lr=cfg.lr_at(epoch), seconds=time.perf_counter() - t0, batches=n_batches,
+                       frustums_per_s=n_batches * per_rank_samples(cfg, env) * world / max(time.perf_counter() - t0, 1e-9))
+            if holdout:
+                rec["holdout_loss"] = evaluate_loss(model, holdout_set, cfg, device, loss_weights)
             history.append(rec)
+            decision = _stop(history, cfg, holdout)
+            if decision.best_epoch == epoch:
+                best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
             if rank == 0:
                 if ckpt is not None:
+                    if holdout and decision.best_epoch == epoch:
+                        save_checkpoint(best_path, model, None, epoch, cfg, history, data=data)
                     save_checkpoint(ckpt, model, opt, epoch, cfg, history, data=data)
                 if log:
-                    log(f"epoch {epoch}: loss {rec.get('total', float('nan')):.4f} lr {rec['lr']:.2e} "
-                        f"({rec['seconds']:.1f} s)")
-        return TrainResult(model.eval(), cfg.epochs - start, history, ckpt, data)
+                    held = f", held-out {rec['holdout_loss']:.4f}" if holdout else ""
+                    log(f"epoch {epoch}: loss {rec.get('total', float('nan')):.4f}{held} lr {rec['lr']:.2e} "
+                        f"({rec['seconds']:.1f} s, {rec['frustums_per_s']:.0f} frustums/s)")
+            epoch += 1
+            epochs_run += 1
+        if log and rank == 0 and decision.reason:
+            log(f"stopped: {decision.reason}")
+        if holdout and decision.best_epoch is not None and decision.best_epoch != len(history) - 1:
+            if best_state is None and best_path is not None and best_path.is_file():
+                best_state = read_checkpoint(best_path, device)["model"]
+            if best_state is not None:
+                model.load_state_dict(best_state)
+        return TrainResult(model.eval(), epochs_run, history, ckpt, data, decision.best_epoch, decision.reason)
     finally:
         if started_pg:
             torchutil.shutdown_distributed()
 
 
+def per_rank_samples(cfg: TrainConfig, env: torchutil.DistEnv) -> int:
+    """Frustums per step on one rank (:func:`pipeline.torchutil.per_rank_batch` of the global batch)."""
+    return torchutil.per_rank_batch(cfg.batch_size, env.world_size, min_per_rank=2)
+
+
 @torch.no_grad()
 def evaluate_loss(model: FPointNetV1, frustums: FrustumSet, cfg: TrainConfig, device: torch.device | str = "cpu",
                   loss_weights: LossWeights = LossWeights()) -> float:
-    """Mean total loss of labelled frustums in eval mode (no augmentation), batches of ``cfg.batch_size``."""
+    """Class-balanced total loss of labelled frustums in eval mode (no augmentation): the mean over the classes
+    present of each class's mean loss, in batches of ``cfg.batch_size``. The object-point draw of batch j of a
+    class is seeded by (``cfg.seed``, j): the same frustums give the same loss on every call."""
     ds = FrustumDataset(frustums, cfg.classes, augment=False, cfg=cfg)
     was = model.training
     model.eval()
-    total, n = 0.0, 0
-    for batch in DataLoader(ds, batch_size=cfg.batch_size, shuffle=False):
-        out = model(batch["points"].to(device), batch["one_hot"].to(device))
-        b = batch["points"].shape[0]
-        total += float(fpointnet_loss(out, batch_targets(batch, torch.device(device)), model.mean_sizes,
-                                      loss_weights).total) * b
-        n += b
+    device = torch.device(device)
+    per_class = []
+    for c in np.unique(ds.types):
+        idx = np.nonzero(ds.types == c)[0]
+        total = 0.0
+        for j, chunk in enumerate(batches(idx, cfg.batch_size, drop_last=False)):
+            batch = ds.batch(chunk)
+            gen = torch.Generator(device=device).manual_seed(cfg.seed * 100003 + j)
+            out = model(batch["points"].to(device), batch["one_hot"].to(device), generator=gen)
+            total += float(fpointnet_loss(out, batch_targets(batch, device), model.mean_sizes,
+                                          loss_weights).total) * chunk.size
+        per_class.append(total / idx.size)
     model.train(was)
-    return total / max(1, n)
+    return float(np.mean(per_class))

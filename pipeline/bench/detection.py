@@ -3,9 +3,14 @@
 - ``frustum_export_per_s``: training frustums (5 jittered per box, 1024 points, sparse source) cut and written as
   an ``.npz`` shard per second, on the real KITTI sample frames beside the checkout (``../shared/kitti-samples``)
   or, without them, on a synthetic 120k-point scan with 8 boxes a frame.
-- ``fpointnet_infer_frustums_per_s_cpu``: the light CPU model the project ships (width 0.5, N = 512 points,
-  M = 256 object points; figures ``fpointnet_cpu_width`` / ``fpointnet_cpu_n_points`` say so), batch 32, eval
-  mode, on the CPU; ``fpointnet_infer_frustums_per_s_cpu_full`` is the paper-size model (width 1, N = 1024).
+- ``fpointnet_infer_frustums_per_s_cpu``: the light CPU model the project ships (the detection config's
+  defaults: width 0.25, N = 256 points, M = 128 object points; figures ``fpointnet_cpu_width`` /
+  ``fpointnet_cpu_n_points`` say so), batch 32, eval mode, on the CPU; ``fpointnet_infer_frustums_per_s_cpu_full``
+  is the paper-size model (width 1, N = 1024).
+- ``fpointnet_train_frustums_per_s_cpu``: training throughput of that default model through the real training
+  loop (:func:`detection.train.train`: batches cut from memory, augmentation, class-balanced order, Adam),
+  batch 32, on 1,536 random labelled frustums, one thread (``..._2threads``: two); the figure is the second
+  epoch's frustums per second. ``fpointnet_train_frustums_per_s_cpu_n1024`` is the same at N 1024 / M 512.
 - ``fpointnet_train_steps_per_s_gpu_b32``: optimiser steps per second of the paper-size model (width 1,
   N = 1024, M = 512), batch 32, on CUDA; None without a GPU.
 """
@@ -19,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-LIGHT_CPU = {"width": 0.5, "n_points": 512, "n_object_points": 256}
+LIGHT_CPU = {"width": 0.25, "n_points": 256, "n_object_points": 128}  # DetectionConfig's defaults
 FULL = {"width": 1.0, "n_points": 1024, "n_object_points": 512}
 SAMPLES = Path(__file__).resolve().parents[2] / ".." / "shared" / "kitti-samples" / "object" / "training"
 
@@ -103,6 +108,46 @@ def infer_frustums_per_s(width: float, n_points: int, n_object_points: int, batc
     return count / (time.perf_counter() - t0)
 
 
+def random_training_frustums(f: int, n: int, seed: int = 0):
+    """A labelled FrustumSet of ``f`` frustums of ``n`` points: a box of each class in turn at 8-40 m ahead, half
+    its points on the box (labelled object), half behind it."""
+    from detection.frustum import FrustumSet
+
+    rng = np.random.default_rng(seed)
+    types = np.array(["Car", "Pedestrian", "Cyclist"])[np.arange(f) % 3].astype("<U16")
+    hwl = np.array([[1.5, 1.6, 3.9], [1.75, 0.66, 0.84], [1.74, 0.6, 1.76]])[np.arange(f) % 3]
+    loc = np.stack([rng.uniform(-2, 2, f), np.full(f, 1.6), rng.uniform(8, 40, f)], axis=1)
+    pts = np.empty((f, n, 4), np.float32)
+    half = n // 2
+    centre = loc - np.stack([np.zeros(f), hwl[:, 0] / 2, np.zeros(f)], axis=1)
+    pts[:, :half, :3] = centre[:, None, :] + rng.uniform(-0.4, 0.4, (f, half, 3))
+    pts[:, half:, :3] = centre[:, None, :] + [0, 0, 6] + rng.uniform(-3, 3, (f, n - half, 3))
+    pts[..., 3] = rng.uniform(0, 1, (f, n))
+    seg = np.zeros((f, n), np.uint8)
+    seg[:, :half] = 1
+    box3d = np.concatenate([hwl, loc, rng.uniform(-np.pi, np.pi, (f, 1))], axis=1)
+    return FrustumSet(np.arange(f, dtype=np.int64), types, np.tile([100.0, 100, 200, 200], (f, 1)), np.zeros(f),
+                      pts, np.ones((f, n), bool), seg, np.ones(f), box3d, np.full(f, n, np.int64))
+
+
+def train_frustums_per_s_cpu(width: float, n_points: int, n_object_points: int, threads: int = 1,
+                             frustums: int = 1536) -> float:
+    """Frustums per second of the second epoch of :func:`detection.train.train` on the CPU (see the module)."""
+    from detection.train import TrainConfig, train
+    from pipeline.config.detection import DetectionConfig
+
+    dc = DetectionConfig()
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        cfg = TrainConfig(width=width, n_points=n_points, n_object_points=n_object_points, epochs=2,
+                          batch_size=dc.batch_size, class_balance=dc.class_balance, device="cpu")
+        res = train(random_training_frustums(frustums, n_points), cfg)
+        return float(res.history[-1]["frustums_per_s"])
+    finally:
+        torch.set_num_threads(before)
+
+
 def train_steps_per_s_gpu(batch: int = 32, steps: int = 30) -> float | None:
     if not torch.cuda.is_available():
         return None
@@ -145,5 +190,9 @@ def measure() -> dict[str, float | None]:
         "fpointnet_cpu_width": LIGHT_CPU["width"],
         "fpointnet_cpu_n_points": float(LIGHT_CPU["n_points"]),
         "fpointnet_infer_frustums_per_s_cpu_full": infer_frustums_per_s(**FULL),
+        "fpointnet_train_frustums_per_s_cpu": train_frustums_per_s_cpu(**LIGHT_CPU, threads=1),
+        "fpointnet_train_frustums_per_s_cpu_2threads": train_frustums_per_s_cpu(**LIGHT_CPU, threads=2),
+        "fpointnet_train_frustums_per_s_cpu_n1024": train_frustums_per_s_cpu(LIGHT_CPU["width"], 1024, 512,
+                                                                            threads=1, frustums=768),
         "fpointnet_train_steps_per_s_gpu_b32": train_steps_per_s_gpu(),
     }

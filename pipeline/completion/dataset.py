@@ -3,7 +3,8 @@
 ``prepare_inputs`` is pure (arrays in, arrays out): pseudo depth of the sparse scan, rectification, pseudo GT.
 ``load_frame`` reads one depth-completion frame (RGB, sparse, GT) and checks that the sizes agree.
 ``CompletionCrops`` serves the paper's training crops (``crop_w`` x ``crop_h`` below the top ``top_crop``
-rows, random horizontal flips) as float32 tensors; RGB in [0, 1], depths in metres.
+rows, random horizontal flips) as float32 tensors; RGB in [0, 1], depths in metres. It can keep every frame's
+prepared inputs in memory, so that an epoch costs the network only.
 """
 
 from __future__ import annotations
@@ -90,37 +91,82 @@ def crop_window(shape: tuple[int, int], crop_h: int, crop_w: int, top_crop: int,
     return int(rng.integers(top, H - crop_h + 1)), int(rng.integers(0, W - crop_w + 1))
 
 
+#: bytes a prepared frame keeps per pixel in the input cache: RGB uint8 x 3 and four float32 depth maps
+CACHE_BYTES_PER_PIXEL = 3 + 4 * 4
+
+
 class CompletionCrops(torch.utils.data.Dataset):
-    """Random training crops of depth-completion frames (a new crop and flip per epoch and frame)."""
+    """Random training crops of depth-completion frames: ``crops_per_frame`` per frame and epoch, each with its
+    own window and flip (seeded by seed, epoch and sample index, so the same on every run and rank).
+
+    With ``cache_gib`` > 0 and a training set that fits, every frame's prepared inputs are computed once at
+    construction (:meth:`fits_cache`) and crops are cut from memory; otherwise each crop reads and prepares
+    its frame. Both give the same tensors.
+    """
 
     def __init__(self, frames: Sequence[DepthFrame], crop_h: int, crop_w: int, top_crop: int, *,
-                 rectification: bool = True, rectify_threshold_m: float = 1.0, seed: int = 0):
+                 rectification: bool = True, rectify_threshold_m: float = 1.0, seed: int = 0,
+                 crops_per_frame: int = 1, cache_gib: float = 0.0, progress: bool = False):
         frames = [f for f in frames if f.groundtruth is not None]
         if not frames:
             raise DataError("no training frames with ground truth")
+        if crops_per_frame < 1:
+            raise ValueError(f"crops_per_frame must be >= 1, got {crops_per_frame}")
         self.frames = list(frames)
         self.crop = (crop_h, crop_w, top_crop)
         self.rectification = rectification
         self.rectify_threshold_m = rectify_threshold_m
         self.seed = seed
+        self.crops_per_frame = int(crops_per_frame)
         self.epoch = 0
+        self._cache: Optional[list[dict[str, torch.Tensor]]] = None
+        if cache_gib > 0 and self.fits_cache(cache_gib):
+            self._cache = [self._prepared(i) for i in _progress(range(len(self.frames)), progress,
+                                                                "preparing training inputs")]
+
+    def fits_cache(self, cache_gib: float) -> bool:
+        """Whether the prepared inputs of every frame (sized by the first frame) take at most ``cache_gib``."""
+        h, w = read_depth_png(self.frames[0].sparse).shape
+        return len(self.frames) * h * w * CACHE_BYTES_PER_PIXEL <= cache_gib * 2 ** 30
+
+    @property
+    def cached(self) -> bool:
+        return self._cache is not None
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = epoch
 
     def __len__(self) -> int:
-        return len(self.frames)
+        return len(self.frames) * self.crops_per_frame
 
-    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
-        rgb, sparse, gt = load_frame(self.frames[i])
+    def _prepared(self, f: int) -> dict[str, torch.Tensor]:
+        rgb, sparse, gt = load_frame(self.frames[f])
         inputs = prepare_inputs(rgb, sparse, gt, rectification=self.rectification,
                                 rectify_threshold_m=self.rectify_threshold_m)
+        t = to_tensors(inputs)
+        # RGB stays uint8 (a quarter of the memory); it is scaled like to_tensors' when cropped
+        t["rgb"] = torch.from_numpy(np.ascontiguousarray(inputs.rgb.transpose(2, 0, 1)))
+        return t
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        f = i // self.crops_per_frame
+        full = self._cache[f] if self._cache is not None else self._prepared(f)
         rng = np.random.default_rng([self.seed, self.epoch, i])
         crop_h, crop_w, top_crop = self.crop
-        r, c = crop_window(sparse.shape, crop_h, crop_w, top_crop, rng, self.frames[i].sparse)
+        r, c = crop_window(tuple(full["sparse"].shape[1:]), crop_h, crop_w, top_crop, rng, self.frames[f].sparse)
         flip = bool(rng.integers(2))
         out = {}
-        for k, t in to_tensors(inputs).items():
+        for k, t in full.items():
             t = t[:, r : r + crop_h, c : c + crop_w]
+            if k == "rgb":
+                t = t.float().div_(255.0)
             out[k] = torch.flip(t, dims=[2]).contiguous() if flip else t.contiguous()
         return out
+
+
+def _progress(it, enabled: bool, desc: str):
+    if not enabled:
+        return it
+    from tqdm import tqdm
+
+    return tqdm(it, desc=desc, unit="frame")

@@ -1,11 +1,14 @@
 """Run a trained DenseLiDAR unit on full frames: pseudo depth, rectification, prediction, post-processing.
 
 Frames of any size are zero-padded at the bottom and right to multiples of 16 for the network and cropped
-back, so predictions have the frame's size (as KITTI's GT). Predictions are clipped to [0, ``max_depth_m``].
+back, so predictions have the frame's size (as KITTI's GT). Predictions are clipped to [``min_depth_m``,
+255 m]: the floor is the nearest depth the sensor can measure (the checkpoint's ``min_depth_m``; 2 m, the LiDAR's
+minimum range, for checkpoints that do not record one), the ceiling the largest a KITTI depth PNG holds.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from dataclasses import dataclass
@@ -23,6 +26,7 @@ from pipeline.errors import DataError
 from pipeline.torchutil import autocast, device_for, eval_mode, load_checkpoint, load_state_strict
 
 MAX_DEPTH_M = 255.0  # the largest depth a KITTI uint16 PNG holds (65535 / 256)
+MIN_DEPTH_M = 2.0  # the floor of checkpoints that record none: the LiDAR's minimum range
 
 
 @dataclass(frozen=True)
@@ -52,6 +56,7 @@ class Completer:
         self.meta = dict(meta)
         self.rectification = bool(meta.get("rectification", True))
         self.rectify_threshold_m = float(meta.get("rectify_threshold_m", 1.0))
+        self.min_depth_m = float(meta.get("min_depth_m", MIN_DEPTH_M))
         self.use_autocast = use_autocast
 
     @classmethod
@@ -69,6 +74,9 @@ class Completer:
         try:  # the checkpoint's values reach the constructors: a bad one is the file's fault
             model = DCU(**hp)
             check_threshold(float(meta.get("rectify_threshold_m", 1.0)), "rectify_threshold_m")
+            floor = float(meta.get("min_depth_m", MIN_DEPTH_M))
+            if not (math.isfinite(floor) and 0 <= floor < MAX_DEPTH_M):
+                raise ValueError(f"min_depth_m must be in [0, {MAX_DEPTH_M:g}), got {floor}")
         except (ValueError, TypeError, DataError) as e:
             raise DataError(f"checkpoint meta is not usable ({e})", path) from None
         load_state_strict(model, state, path)
@@ -86,7 +94,7 @@ class Completer:
         if self.device.type == "cuda":
             torch.cuda.synchronize(self.device)
         seconds = time.perf_counter() - t0
-        return np.clip(pred, 0.0, MAX_DEPTH_M).astype(np.float32), seconds
+        return np.clip(pred, self.min_depth_m, MAX_DEPTH_M).astype(np.float32), seconds
 
     def __call__(self, rgb: np.ndarray, sparse: np.ndarray, gt: Optional[np.ndarray] = None,
                  pp_threshold=DYNAMIC) -> Completion:

@@ -26,7 +26,7 @@ from typing import Any, Callable, Optional, Sequence
 import torch
 from torch.utils.data import DataLoader, DistributedSampler
 
-from pipeline.completion.dataset import CompletionCrops
+from pipeline.completion.dataset import CompletionCrops, load_frame, prepare_inputs
 from pipeline.completion.losses import total_loss
 from pipeline.completion.model import Switches, build_dcu, count_parameters
 from pipeline.config.completion import COMPLETION_TRAIN_KEYS, CompletionConfig
@@ -47,7 +47,8 @@ from pipeline.torchutil import (
 )
 
 _log = logging.getLogger("pipeline")
-LOSS_COLUMNS = ("epoch", "lr", "loss", "l_depth", "l_grad", "l_ssim", "seconds")
+LOSS_COLUMNS = ("epoch", "lr", "loss", "l_depth", "l_grad", "l_ssim", "seconds", "wall_s", "holdout_rmse_mm",
+                "holdout_mae_mm", "holdout_irmse_per_km")
 
 
 def lr_at_epoch(cfg: CompletionConfig, epoch: int) -> float:
@@ -91,10 +92,65 @@ def checkpoint_meta(cfg: CompletionConfig, model: torch.nn.Module, epoch: int, s
     """
     meta = {**unwrap(model).hparams, "rectification": cfg.rectification,
             "rectify_threshold_m": cfg.rectify_threshold_m, "structural_loss": cfg.structural_loss,
+            "min_depth_m": cfg.min_depth_m,
             "epoch": epoch, "seed": seed, "data": data, "config": asdict(cfg)}
     if settings is not None:
         meta.update(train_settings=dict(settings), train_hash=training_hash(settings))
     return meta
+
+
+def split_holdout(frames: Sequence[DepthFrame], drives: int) -> tuple[list[DepthFrame], list[DepthFrame]]:
+    """(training frames, held-out frames): the frames of the last ``drives`` drives (sorted by name) are held out.
+
+    A frame's drive is the part of its name before the first ``/`` (``<drive>/<frame>``). DataError when
+    holding out would leave no drive to train on.
+    """
+    frames = list(frames)
+    if drives <= 0:
+        return frames, []
+    names = sorted({f.name.split("/", 1)[0] for f in frames})
+    if len(names) <= drives:
+        from pipeline.errors import DataError
+
+        raise DataError(f"holdout_drives {drives} leaves nothing to train on: the train split has {len(names)} drive(s)")
+    held = set(names[-drives:])
+    return ([f for f in frames if f.name.split("/", 1)[0] not in held],
+            [f for f in frames if f.name.split("/", 1)[0] in held])
+
+
+def evenly_spaced(items: Sequence, n: int) -> list:
+    """``n`` items spread evenly over ``items`` (all of them when there are at most ``n``)."""
+    if len(items) <= n:
+        return list(items)
+    return [items[int(round(i * (len(items) - 1) / (n - 1)))] for i in range(n)] if n > 1 else [items[0]]
+
+
+def holdout_errors(frames: Sequence[DepthFrame], predict: Callable[[Any], Any], rectification: bool = True,
+                   rectify_threshold_m: float = 1.0) -> dict[str, float]:
+    """KITTI devkit RMSE / MAE [mm] and iRMSE [1/km] of ``predict`` (prepared inputs -> (H, W) depth [m]) on full
+    held-out frames, per frame and averaged; NaN without frames."""
+    from pipeline.eval.depth import depth_errors
+
+    if not frames:
+        return {"rmse_mm": math.nan, "mae_mm": math.nan, "irmse_per_km": math.nan}
+    reps = []
+    for f in frames:
+        rgb, sparse, gt = load_frame(f)
+        inputs = prepare_inputs(rgb, sparse, gt, rectification=rectification, rectify_threshold_m=rectify_threshold_m)
+        reps.append(depth_errors(predict(inputs), gt, fill=True).as_report())
+    return {k: float(sum(r[k] for r in reps) / len(reps)) for k in ("rmse_mm", "mae_mm", "irmse_per_km")}
+
+
+def model_holdout_errors(model: torch.nn.Module, meta: dict, frames: Sequence[DepthFrame], device: torch.device
+                         ) -> dict[str, float]:
+    """:func:`holdout_errors` of the unit as at inference (BN folded, the floor of ``meta`` applied)."""
+    from pipeline.completion.infer import Completer
+
+    if not frames:
+        return holdout_errors(frames, lambda i: i.pseudo)
+    completer = Completer(unwrap(model), meta, device=str(device))
+    return holdout_errors(frames, lambda i: completer.predict(i)[0], completer.rectification,
+                          completer.rectify_threshold_m)
 
 
 def _write_loss_plot(csv_path: Path, png_path: Path) -> None:
@@ -107,7 +163,10 @@ def _write_loss_plot(csv_path: Path, png_path: Path) -> None:
     if not rows:
         return
     ep = [int(r["epoch"]) + 1 for r in rows]
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+    curve = [(float(r["wall_s"]) / 3600, float(r["holdout_rmse_mm"])) for r in rows
+             if r.get("holdout_rmse_mm") not in (None, "", "nan") and r.get("wall_s") not in (None, "")]
+    fig, axes = plt.subplots(1, 2 if curve else 1, figsize=(11 if curve else 6, 3.5), squeeze=False)
+    ax = axes[0, 0]
     for key in ("loss", "l_depth", "l_grad", "l_ssim"):
         ax.plot(ep, [float(r[key]) for r in rows], marker="o", ms=3, label=key)
     ax.set_yscale("log")
@@ -115,10 +174,26 @@ def _write_loss_plot(csv_path: Path, png_path: Path) -> None:
     ax.set_ylabel("training loss (m^2 for l_depth)")
     ax.grid(alpha=0.3)
     ax.legend()
+    if curve:
+        ax = axes[0, 1]
+        ax.plot([c[0] for c in curve], [c[1] for c in curve], marker="o", ms=3, label="DenseLiDAR")
+        ax.set_xlabel("training time [h]")
+        ax.set_ylabel("RMSE on held-out train drives [mm]")
+        ax.grid(alpha=0.3)
+        ax.legend()
     fig.tight_layout()
     with atomic_path(png_path) as tmp:
         fig.savefig(tmp, dpi=100)
     plt.close(fig)
+
+
+def _trained_seconds(csv_path: Path) -> float:
+    """Training seconds already spent by the epochs logged in ``loss.csv`` (a resumed run adds to them)."""
+    try:
+        rows = list(csv.DictReader(csv_path.open()))
+    except OSError:
+        return 0.0
+    return float(sum(float(r.get("seconds") or 0.0) for r in rows))
 
 
 def train_completion(frames: Sequence[DepthFrame], cfg: CompletionConfig, out_dir: Path, *, seed: int = 0,
@@ -135,10 +210,13 @@ def train_completion(frames: Sequence[DepthFrame], cfg: CompletionConfig, out_di
         _log.info("batch_size %d over %d ranks: %d per rank, %d per step", cfg.batch_size, env.world_size,
                   rank_batch, rank_batch * env.world_size)
     seed_everything(seed + env.rank)
-    frames = list(frames)[: cfg.max_train_frames] if cfg.max_train_frames else list(frames)
+    frames, held_out = split_holdout(frames, cfg.holdout_drives)
+    frames = frames[: cfg.max_train_frames] if cfg.max_train_frames else frames
+    held_out = evenly_spaced(held_out, cfg.holdout_eval_frames)
     settings = training_settings(cfg, seed, [f.name for f in frames])
     switches = Switches(cfg.rectification, cfg.structural_loss, cfg.residual)
-    model = build_dcu(cfg.width, switches).to(device)
+    # channels-last: about 20 % faster steps on CPU (oneDNN) at the default width, and the layout CUDA prefers
+    model = build_dcu(cfg.width, switches).to(device, memory_format=torch.channels_last)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     start_epoch = 0
     last = out_dir / "last.pt"
@@ -152,7 +230,9 @@ def train_completion(frames: Sequence[DepthFrame], cfg: CompletionConfig, out_di
     if env.distributed:
         ddp = torch.nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
     data = CompletionCrops(frames, cfg.crop_h, cfg.crop_w, cfg.top_crop, rectification=cfg.rectification,
-                           rectify_threshold_m=cfg.rectify_threshold_m, seed=seed)
+                           rectify_threshold_m=cfg.rectify_threshold_m, seed=seed,
+                           crops_per_frame=cfg.crops_per_frame, cache_gib=cfg.input_cache_gib,
+                           progress=env.is_main and progress is not None)
     sampler = DistributedSampler(data, env.world_size, env.rank, shuffle=True, seed=seed) if env.distributed else None
     generator = torch.Generator().manual_seed(seed)
     loader = DataLoader(data, batch_size=rank_batch, shuffle=sampler is None, sampler=sampler,
@@ -164,6 +244,18 @@ def train_completion(frames: Sequence[DepthFrame], cfg: CompletionConfig, out_di
         if start_epoch == 0 or not csv_path.is_file():
             with atomic_path(csv_path) as tmp:
                 tmp.write_text(",".join(LOSS_COLUMNS) + "\n")
+    wall = _trained_seconds(csv_path) if start_epoch else 0.0
+    baseline = out_dir / "holdout_pseudo.json"
+    if env.is_main and held_out and not baseline.is_file():  # the pseudo depth on the same frames: the bar to beat
+        import json
+
+        from pipeline.fsutil import write_text_atomic
+
+        ref = holdout_errors(held_out, lambda i: i.pseudo, cfg.rectification, cfg.rectify_threshold_m)
+        write_text_atomic(baseline, json.dumps({"frames": [f.name for f in held_out], **ref}, indent=2) + "\n")
+        if progress is not None:
+            progress(f"pseudo depth on the {len(held_out)} held-out frames: RMSE {ref['rmse_mm']:.0f} mm, "
+                     f"MAE {ref['mae_mm']:.0f} mm, iRMSE {ref['irmse_per_km']:.2f} 1/km")
     t_start = time.perf_counter()
     final = math.nan
     for epoch in range(start_epoch, cfg.epochs):
@@ -178,7 +270,8 @@ def train_completion(frames: Sequence[DepthFrame], cfg: CompletionConfig, out_di
         n = 0
         t0 = time.perf_counter()
         for batch in loader:
-            b = {k: v.to(device, non_blocking=True) for k, v in batch.items()}
+            b = {k: v.to(device, non_blocking=True).contiguous(memory_format=torch.channels_last)
+                 for k, v in batch.items()}
             with autocast(device):
                 pred = ddp(b["rgb"], b["sparse"], b["pseudo"])
             terms = total_loss(pred.float(), b["gt"], b["pseudo_gt"], lam=cfg.loss_lambda,
@@ -190,15 +283,22 @@ def train_completion(frames: Sequence[DepthFrame], cfg: CompletionConfig, out_di
             n += 1
         means = [all_reduce_mean(float(s) / max(n, 1), device) for s in sums]
         final = means[0]
+        seconds = time.perf_counter() - t0
+        wall += seconds
         if env.is_main:
-            row = [epoch, f"{lr:.6g}"] + [f"{m:.6g}" for m in means] + [f"{time.perf_counter() - t0:.2f}"]
+            meta = checkpoint_meta(cfg, model, epoch, seed, data_label, settings)
+            held = model_holdout_errors(model, meta, held_out, device)
+            row = ([epoch, f"{lr:.6g}"] + [f"{m:.6g}" for m in means]
+                   + [f"{seconds:.2f}", f"{wall:.1f}"] + [f"{held[k]:.6g}" for k in held])
             with csv_path.open("a") as f:
                 f.write(",".join(map(str, row)) + "\n")
-            save_checkpoint(last, model, checkpoint_meta(cfg, model, epoch, seed, data_label, settings), opt)
+            save_checkpoint(last, model, meta, opt)
             _write_loss_plot(csv_path, png_path)
             if progress is not None:
+                curve = (f", held-out RMSE {held['rmse_mm']:.0f} mm MAE {held['mae_mm']:.0f} mm"
+                         if held_out else "")
                 progress(f"epoch {epoch + 1}/{cfg.epochs}: loss {means[0]:.4g} (depth {means[1]:.4g}, "
-                         f"grad {means[2]:.4g}, ssim {means[3]:.4g}), lr {lr:.3g}, {time.perf_counter() - t0:.0f} s")
+                         f"grad {means[2]:.4g}, ssim {means[3]:.4g}), lr {lr:.3g}, {seconds:.0f} s{curve}")
         barrier()
     weights = out_dir / "model.pt"
     if env.is_main:

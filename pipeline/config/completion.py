@@ -37,6 +37,15 @@ class CompletionConfig:
     lr_hold_epochs: int = field(default=10, metadata={"min": 0})
     lr_step_epochs: int = field(default=5, metadata={"min": 1})
     max_train_frames: Optional[int] = field(default=None, metadata={"min": 1})
+    # crops drawn from every training frame per epoch (each its own window and flip)
+    crops_per_frame: int = field(default=1, metadata={"min": 1})
+    # the last K drives of the train split are held out of training: the learning curve (RMSE / MAE on
+    # `holdout_eval_frames` evenly spaced frames of them, every epoch) is measured there, never on val
+    holdout_drives: int = field(default=0, metadata={"min": 0})
+    holdout_eval_frames: int = field(default=8, metadata={"min": 1})
+    # prepared inputs (pseudo depth, rectified sparse, pseudo GT) are computed once and kept in memory when
+    # the training set needs at most this much (else per crop, as before): same arrays, no pseudo depth per step
+    input_cache_gib: float = field(default=8.0, metadata={"min": 0})
     loader_workers: int = field(default=0, metadata={"min": 0})
     # auto, cpu, cuda or cuda:N; an explicit cuda:N is kept in a plain run and refused under a multi-rank
     # torchrun job, where cuda / auto give each rank cuda:<LOCAL_RANK> (pipeline.torchutil.rank_device)
@@ -44,6 +53,9 @@ class CompletionConfig:
     weights: Optional[str] = None
     pp_mode: Literal["dynamic", "global", "none"] = "dynamic"
     pp_threshold_m: float = field(default=1.0, metadata={"gt": 0})
+    # the physical floor of a prediction [m]: nothing nearer than the LiDAR's minimum range can be measured
+    # (the synthetic rig's min_range_m, 2 m; KITTI's nearest GT is farther), so predictions are clipped to it
+    min_depth_m: float = field(default=2.0, metadata={"min": 0})
 
     def validate(self, prefix: str) -> None:
         key = (prefix + "." if prefix else "")
@@ -63,8 +75,11 @@ class CompletionConfig:
 #   device            -- where the same arithmetic runs (cpu / which GPU)
 #   weights           -- the checkpoint used at inference, not made by training
 #   pp_mode, pp_threshold_m -- post-processing of predictions, applied after the network
+#   min_depth_m       -- the floor predictions are clipped to at inference (recorded in the checkpoint)
+#   holdout_eval_frames -- how many held-out frames the learning curve is measured on (logging only)
+#   input_cache_gib   -- whether prepared inputs are kept in memory (the same arrays either way)
 COMPLETION_TRAIN_KEYS = ("width", "rectification", "structural_loss", "residual", "rectify_threshold_m",
                          "loss_lambda", "crop_h", "crop_w", "top_crop", "batch_size", "lr", "lr_hold_epochs",
-                         "lr_step_epochs", "max_train_frames")
+                         "lr_step_epochs", "max_train_frames", "crops_per_frame", "holdout_drives")
 # What a finished training stage depends on: the training keys and the number of epochs asked for.
 COMPLETION_STAGE_KEYS = COMPLETION_TRAIN_KEYS + ("epochs",)

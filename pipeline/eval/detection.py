@@ -24,9 +24,15 @@ rectified camera frame [m, rad], location at the bottom centre (KITTI's label la
 rotated-rectangle IoU in the x-z plane (convex polygon clipping, vectorised); 3D IoU multiplies the BEV
 intersection by the overlap of the y ranges ``[y - h, y]``.
 
+Per-frame statistics (:func:`frame_ap_statistics`): matching is per frame, so the AP of any multiset of the
+frames (a bootstrap resample: frames drawn with replacement) follows exactly from each frame's true-positive
+scores of the threshold-finding matching and each frame's TP / FP counts of the final matching as step functions
+of the threshold; :class:`FrameAPStatistics` holds them and gives AP R40 of many multisets at once.
+
 Everything here is vectorised over boxes, frames, classes, difficulties and metrics; the only Python loops run
 over the 4 clip edges of the polygon clipper, over the position of a ground truth within its frame in the
-greedy matching, and over the <= 41 recall steps.
+greedy matching, over batches of threshold columns or resamples (bounded memory), and over the problems
+(class, difficulty) of the per-frame statistics.
 """
 
 from __future__ import annotations
@@ -353,27 +359,49 @@ def _frame_pairs(frame_a: np.ndarray, idx_a: np.ndarray, frame_b: np.ndarray, id
     return pa, pb
 
 
-def _recall_thresholds(scores: np.ndarray, n_gt: int) -> np.ndarray:
-    """The devkit's score thresholds: walk the true-positive scores from the highest and keep the one whose
-    recall is nearest to each of the 41 recall steps 0, 1/40, .., 1 (same floating-point arithmetic)."""
-    v = np.sort(scores)[::-1]
-    n = v.size
-    if n == 0:
-        return v
-    i = np.arange(n)
-    l_rec = (i + 1) / n_gt
-    r_rec = np.where(i < n - 1, (i + 2) / n_gt, l_rec)
-    not_last = i < n - 1
-    out = []
+def _recall_steps() -> np.ndarray:
+    """The devkit's 41 recall targets 0, 1/40, .., 1, accumulated by repeated addition as its loop does."""
+    out = np.zeros(N_SAMPLE_PTS)
     cur = 0.0
-    start = 0
-    while start < n:
-        ok = ~(((r_rec[start:] - cur) < (cur - l_rec[start:])) & not_last[start:])
-        j = start + int(np.argmax(ok))  # ok[-1] is always True
-        out.append(v[j])
+    for k in range(N_SAMPLE_PTS):
+        out[k] = cur
         cur += 1.0 / (N_SAMPLE_PTS - 1.0)
-        start = j + 1
-    return np.asarray(out)
+    return out
+
+
+_RECALL_STEPS = _recall_steps()
+
+
+def _recall_positions(n_tp: np.ndarray, n_gt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The devkit's score thresholds as positions in the descending true-positive scores, vectorised.
+
+    The devkit walks the ``n_tp`` true-positive scores from the highest (recall ``(i + 1) / n_gt`` at the i-th)
+    and keeps score i for the current recall target ``c`` unless ``(i + 2) / n_gt - c < c - (i + 1) / n_gt``
+    (and i is not the last); then moves to the next target. That test is monotone in i, so the first i that
+    passes for target k is found once per target (in a window around ``c n_gt - 1.5``, with the devkit's
+    floating-point arithmetic) and the walk becomes ``j_k = max(j_{k-1} + 1, a_k)``, stopped at the last score.
+
+    Args:
+        n_tp: (...) number of true positives (<= ``n_gt``).
+        n_gt: (...) number of valid ground truths.
+
+    Returns:
+        (..., 41) positions (0 where no threshold) and (..., 41) bool: the threshold exists (a prefix).
+    """
+    n = np.asarray(n_tp, np.int64)[..., None]
+    n_gt, inv = np.unique(np.maximum(np.asarray(n_gt, np.int64), 1), return_inverse=True)  # few distinct
+    n_gt = n_gt[:, None, None]
+    c = _RECALL_STEPS[:, None]
+    i0 = np.maximum(np.ceil(_RECALL_STEPS * n_gt[:, 0] - 1.5).astype(np.int64) - 2, 0)
+    i = i0[..., None] + np.arange(5)
+    keep = ((i + 2) / n_gt - c) >= (c - (i + 1) / n_gt)
+    first = (i0 + np.argmax(keep, axis=-1))[inv.reshape(n.shape[:-1])]
+    k = np.arange(N_SAMPLE_PTS)
+    j = np.maximum.accumulate(first - k, axis=-1) + k
+    live = np.ones(j.shape, bool)
+    live[..., 1:] = j[..., :-1] < n - 1
+    live &= n >= 1
+    return np.where(live, np.minimum(j, n - 1), 0), live
 
 
 @dataclass
@@ -486,40 +514,47 @@ def _count(prob: np.ndarray, weights: np.ndarray, n_prob: int) -> np.ndarray:
     return out
 
 
-def _count_at_least(scores_by_prob: list, thr: np.ndarray) -> np.ndarray:
-    """(P, T) number of scores >= each threshold, per problem (``scores_by_prob[p]`` sorted ascending)."""
-    out = np.zeros(thr.shape)
-    for p, s in enumerate(scores_by_prob):
-        if s.size:
-            out[p] = s.size - np.searchsorted(s, thr[p], side="left")
-    return out
+@dataclass(frozen=True)
+class _Setup:
+    """What both matching passes need, for problems p = (metric * n_classes + class) * 3 + difficulty."""
+
+    classes: tuple
+    metrics: tuple
+    ov_table: dict
+    n_frames: int
+    G: _Flat
+    D: _Flat
+    ig_g: np.ndarray  # (classes, 3, gt): -1 takes no part, 0 valid, 1 ignored (may absorb a match)
+    ig_d: np.ndarray  # (classes, 3, det): -1 takes no part, 0 scored, 1 ignored
+    n_valid: np.ndarray  # (classes, 3) valid ground truths
+    cand: Optional[_Candidates]  # None when no pair of any problem overlaps enough
+    cdet_dc: np.ndarray  # per compact detection: its problem is 2D and it covers a DontCare region
+    ent_prob: np.ndarray  # (problem, scored detection) entries, sorted by problem then detection
+    ent_det: np.ndarray
+    ent_dc: np.ndarray  # the entry's problem is 2D and the detection covers a DontCare region
+
+    @property
+    def n_prob(self) -> int:
+        return len(self.metrics) * len(self.classes) * len(DIFFICULTIES)
 
 
-def evaluate_detection(gt_frames: Sequence[Labels], det_frames: Sequence[Labels],
-                       classes: Sequence[str] = CLASSES, loose: bool = False) -> DetectionResult:
-    """KITTI AP (2D, BEV, 3D, AOS; R40 and R11) of detections against ground truth, frame by frame.
-
-    Args:
-        gt_frames: per frame, the ground-truth :class:`~pipeline.kitti.files.Labels` (label_2).
-        det_frames: per frame, the detections (with scores); same length as ``gt_frames``.
-        classes: classes to evaluate, among ``CLASSES``.
-        loose: use the devkit's second set of overlap thresholds.
-    """
+def _setup(gt_frames: Sequence[Labels], det_frames: Sequence[Labels], classes: Sequence[str], loose: bool,
+           metrics: Sequence[str]) -> _Setup:
+    """Check the input, flag ignored boxes and collect the candidate pairs of every problem."""
     if len(gt_frames) != len(det_frames):
         raise ValueError(f"{len(gt_frames)} ground-truth frames but {len(det_frames)} detection frames")
     classes = tuple(classes)
     for c in classes:
         if c not in CLASSES:
             raise ValueError(f"unknown class {c!r}; known: {', '.join(CLASSES)}")
+    metrics = tuple(metrics)
     n_frames = len(gt_frames)
     G = _flatten(gt_frames, False, "ground truth")
     D = _flatten(det_frames, True, "detections")
     ov_table = MIN_OVERLAP_LOOSE if loose else MIN_OVERLAP
-    n_c, n_l, n_m = len(classes), 3, 3
-    n_prob = n_m * n_c * n_l
-    compute_aos = not bool(np.any(D.alpha == -10))
+    n_c, n_l = len(classes), len(DIFFICULTIES)
 
-    # ignore flags per (class, difficulty): -1 takes no part, 0 scored, 1 ignored (may absorb a match)
+    # ignore flags per (class, difficulty)
     gt_h = G.bbox[:, 3] - G.bbox[:, 1]
     det_h = np.abs(D.bbox[:, 3] - D.bbox[:, 1])
     ig_g = np.empty((n_c, n_l, G.frame.size), np.int8)
@@ -540,20 +575,25 @@ def evaluate_detection(gt_frames: Sequence[Labels], det_frames: Sequence[Labels]
     g_rel = np.nonzero((ig_g >= 0).any(axis=(0, 1)))[0]
     d_rel = np.nonzero((ig_d >= 0).any(axis=(0, 1)))[0]
     pg, pd = _frame_pairs(G.frame, g_rel, D.frame, d_rel, n_frames)
-    ov = {"2d": overlap_2d_pairs(G.bbox[pg], D.bbox[pd])}
-    ov["bev"], ov["3d"] = _bev_3d_pairs(G.box3d[pg], D.box3d[pd])
+    ov = {}
+    if "2d" in metrics:
+        ov["2d"] = overlap_2d_pairs(G.bbox[pg], D.bbox[pd])
+    if "bev" in metrics or "3d" in metrics:
+        ov["bev"], ov["3d"] = _bev_3d_pairs(G.box3d[pg], D.box3d[pd])
 
     # DontCare: largest (intersection / detection area) of each detection with a DontCare region of its frame
     dc_max = np.zeros(D.frame.size)
     dc_idx = np.nonzero(G.type == "dontcare")[0]
     d_cls = np.nonzero(np.isin(D.type, [c.lower() for c in classes]))[0]
-    if dc_idx.size and d_cls.size:
+    if "2d" in metrics and dc_idx.size and d_cls.size:
         qd, qg = _frame_pairs(D.frame, d_cls, G.frame, dc_idx, n_frames)
         np.maximum.at(dc_max, qd, overlap_2d_pairs(D.bbox[qd], G.bbox[qg], criterion="a"))
+    on_dc = np.stack([dc_max > ov_table[c]["2d"] for c in classes]) if n_c else np.zeros((0, D.frame.size), bool)
 
-    # candidate pairs of all problems (metric, class, difficulty)
+    # candidate pairs and scored detections of all problems (metric, class, difficulty)
     parts = {k: [] for k in ("prob", "gt", "det", "ov", "igd", "igg")}
-    for mi, m in enumerate(METRICS):
+    ent = {k: [] for k in ("prob", "det", "dc")}
+    for mi, m in enumerate(metrics):
         for ci, cname in enumerate(classes):
             thr = ov_table[cname][m]
             for li in range(n_l):
@@ -566,82 +606,139 @@ def evaluate_detection(gt_frames: Sequence[Labels], det_frames: Sequence[Labels]
                 parts["ov"].append(ov[m][sel])
                 parts["igd"].append(igd_p[sel])
                 parts["igg"].append(igg_p[sel])
-    cat = {k: np.concatenate(v) for k, v in parts.items()}
-    has_cand = cat["prob"].size > 0
-    if has_cand:
+                scored = np.nonzero(ig_d[ci, li] == 0)[0]
+                ent["prob"].append(np.full(scored.size, p, np.int64))
+                ent["det"].append(scored)
+                ent["dc"].append(on_dc[ci, scored] & (m == "2d"))
+    cat = {k: np.concatenate(v) if v else np.zeros(0, np.int64) for k, v in parts.items()}
+    ent = {k: np.concatenate(v) if v else np.zeros(0, np.int64) for k, v in ent.items()}
+    cand, cdet_dc = None, np.zeros(0, bool)
+    if cat["prob"].size:
         cand = _build_candidates(cat["prob"], cat["gt"], cat["det"], cat["ov"], cat["igd"], cat["igg"],
                                  D.score[cat["det"]], G.frame, n_frames, D.frame.size)
+        cd_ci = (cand.cdet_prob // n_l) % n_c
+        cd_2d = np.asarray(metrics)[cand.cdet_prob // (n_l * n_c)] == "2d"
+        cdet_dc = on_dc[cd_ci, cand.cdet_det] & cd_2d
+    return _Setup(classes, metrics, ov_table, n_frames, G, D, ig_g, ig_d, n_valid, cand, cdet_dc,
+                  ent["prob"], ent["det"], ent["dc"].astype(bool))
 
-    # pass 1: score thresholds from the true positives of the highest-score matching
-    thresholds = [np.zeros(0)] * n_prob
-    if has_cand:
-        m1 = _greedy(cand, None)[:, 0]
-        ok = m1 >= 0
-        tp1 = ok & (cand.group_igg == 0) & (cand.igd[np.where(ok, m1, 0)] == 0)
-        tp_prob, tp_score = cand.group_prob[tp1], cand.score[m1[tp1]]
-        for p in range(n_prob):
-            ci, li = (p // n_l) % n_c, p % n_l
-            thresholds[p] = _recall_thresholds(tp_score[tp_prob == p], int(n_valid[ci, li]))
-    n_thr = np.array([min(t.size, N_SAMPLE_PTS) for t in thresholds])
-    thr = np.full((n_prob, N_SAMPLE_PTS), np.inf)
-    for p, t in enumerate(thresholds):
-        thr[p, :n_thr[p]] = t[:N_SAMPLE_PTS]
 
-    # pass 2: TP / FP / FN (and orientation similarity) at every threshold
-    tp = np.zeros((n_prob, N_SAMPLE_PTS))
-    sim = np.zeros((n_prob, N_SAMPLE_PTS))
-    assigned0 = np.zeros((n_prob, N_SAMPLE_PTS))
-    assigned_dc = np.zeros((n_prob, N_SAMPLE_PTS))
-    dcflag_by = {}
-    for ci, cname in enumerate(classes):
-        dcflag_by[ci] = dc_max > ov_table[cname]["2d"]
-    if has_cand:
-        score_ok = cand.score[:, None] >= thr[cand.prob]
-        m2 = _greedy(cand, score_ok)
+def _pass1(s: _Setup) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Problem, frame and score of each true positive of the threshold-finding matching (each ground truth
+    takes its free candidate of highest score)."""
+    c = s.cand
+    if c is None:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    m1 = _greedy(c, None)[:, 0]
+    ok = m1 >= 0
+    tp = ok & (c.group_igg == 0) & (c.igd[np.where(ok, m1, 0)] == 0)
+    return c.group_prob[tp], s.G.frame[c.group_gt[tp]], c.score[m1[tp]]
+
+
+def _thresholds(s: _Setup) -> tuple[np.ndarray, np.ndarray]:
+    """(problems, 41) score thresholds of the whole evaluation (inf where none) and (problems, 41) "exists"."""
+    tp_prob, _, tp_score = _pass1(s)
+    n_tp = np.bincount(tp_prob, minlength=s.n_prob)
+    pos, live = _recall_positions(n_tp, np.tile(s.n_valid.ravel(), len(s.metrics)))
+    desc = np.append(tp_score[np.lexsort((-tp_score, tp_prob))], np.inf)
+    start = np.cumsum(n_tp) - n_tp
+    return np.where(live, desc[start[:, None] + pos], np.inf), live
+
+
+_PASS2_CELLS = 1 << 23  # (pairs + entries) x threshold columns per pass-2 batch (bounds memory)
+
+
+def _pass2(s: _Setup, thr: np.ndarray, per_frame: bool, with_sim: bool = False
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """True positives, false positives and summed orientation similarity of the final matching at thresholds.
+
+    ``thr`` is (problems, T) score thresholds, or with ``per_frame`` (problems, frames, T) thresholds of each
+    frame (the counts are then per frame). A detection takes part at a threshold when its score is >= it; at
+    each threshold each ground truth takes the free scored candidate of largest overlap, else the first free
+    ignored one. False positives: scored detections taking part, less those matched, and in the 2D metric less
+    the unmatched ones covering a DontCare region. Returns three arrays of the shape of ``thr``.
+    """
+    n_keys = s.n_prob * s.n_frames if per_frame else s.n_prob
+    t_cols = thr.shape[-1]
+    thr = thr.reshape(n_keys, t_cols)
+    c = s.cand
+    ent_key = s.ent_prob * s.n_frames + s.D.frame[s.ent_det] if per_frame else s.ent_prob
+    ent_score = s.D.score[s.ent_det]
+    tp, fp, sim = (np.zeros((n_keys, t_cols)) for _ in range(3))
+    if c is not None:
+        pair_key = c.prob * s.n_frames + s.D.frame[c.det] if per_frame else c.prob
+        group_key = c.group_prob * s.n_frames + s.G.frame[c.group_gt] if per_frame else c.group_prob
+        cdet_key = c.cdet_prob * s.n_frames + s.D.frame[c.cdet_det] if per_frame else c.cdet_prob
+    n_rows = ent_key.size + (c.prob.size if c is not None else 0)
+    step = max(1, _PASS2_CELLS // max(n_rows, 1))
+    for a in range(0, t_cols, step):
+        cols = slice(a, min(a + step, t_cols))
+        hit = ent_score[:, None] >= thr[ent_key, cols]
+        above = _count(ent_key, hit, n_keys) - _count(ent_key[s.ent_dc], hit[s.ent_dc], n_keys)
+        if c is None:
+            fp[:, cols] = above
+            continue
+        m2 = _greedy(c, c.score[:, None] >= thr[pair_key, cols])
         ok = m2 >= 0
         safe = np.where(ok, m2, 0)
-        is_tp = ok & (cand.group_igg == 0)[:, None] & (cand.igd[safe] == 0)
-        tp = _count(cand.group_prob, is_tp, n_prob)
-        if compute_aos:
-            delta = G.alpha[cand.group_gt][:, None] - D.alpha[cand.det[safe]]
-            sim = _count(cand.group_prob, np.where(is_tp, (1.0 + np.cos(delta)) / 2.0, 0.0), n_prob)
-        # rebuild the final assignment state per compact detection from the matches
-        assigned = np.zeros((cand.n_cdet, N_SAMPLE_PTS), bool)
+        is_tp = ok & (c.group_igg == 0)[:, None] & (c.igd[safe] == 0)
+        tp[:, cols] = _count(group_key, is_tp, n_keys)
+        if with_sim:
+            delta = s.G.alpha[c.group_gt][:, None] - s.D.alpha[c.det[safe]]
+            sim[:, cols] = _count(group_key, np.where(is_tp, (1.0 + np.cos(delta)) / 2.0, 0.0), n_keys)
+        # the final assignment state per compact detection, from the matches
+        assigned = np.zeros((c.n_cdet, m2.shape[1]), bool)
         gg, tt = np.nonzero(ok)
-        assigned[cand.cdet[m2[gg, tt]], tt] = True
-        cd_ci = (cand.cdet_prob // n_l) % n_c
-        cd_is2d = (cand.cdet_prob // (n_l * n_c)) == 0
-        w0 = assigned & (cand.cdet_igd == 0)[:, None]
-        assigned0 = _count(cand.cdet_prob, w0, n_prob)
-        dcf = np.zeros(cand.n_cdet, bool)
-        for ci in range(n_c):
-            sel = cd_ci == ci
-            dcf[sel] = dcflag_by[ci][cand.cdet_det[sel]]
-        assigned_dc = _count(cand.cdet_prob, w0 & (dcf & cd_is2d)[:, None], n_prob)
+        assigned[c.cdet[m2[gg, tt]], tt] = True
+        w0 = assigned & (c.cdet_igd == 0)[:, None]
+        matched = _count(cdet_key, w0, n_keys) - _count(cdet_key[s.cdet_dc], w0[s.cdet_dc], n_keys)
+        fp[:, cols] = above - matched
+    shape = (s.n_prob, s.n_frames, t_cols) if per_frame else (s.n_prob, t_cols)
+    return tp.reshape(shape), fp.reshape(shape), sim.reshape(shape)
 
-    # scored detections above each threshold (all, and those on DontCare regions for the 2D metric)
-    above, above_dc = [], []
-    for p in range(n_prob):
-        mi, ci, li = p // (n_l * n_c), (p // n_l) % n_c, p % n_l
-        scored = ig_d[ci, li] == 0
-        above.append(np.sort(D.score[scored]))
-        above_dc.append(np.sort(D.score[scored & dcflag_by[ci]]) if mi == 0 else np.zeros(0))
-    fp = (_count_at_least(above, thr) - assigned0) - (_count_at_least(above_dc, thr) - assigned_dc)
 
-    live = np.arange(N_SAMPLE_PTS)[None, :] < n_thr[:, None]
-    denom = tp + fp
+def _interpolated(num: np.ndarray, denom: np.ndarray, live: np.ndarray) -> np.ndarray:
+    """(..., 41) ``num / denom`` where the threshold exists and ``denom > 0`` (else 0), then the maximum over
+    later thresholds (the devkit's interpolation)."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        prec = np.where(live & (denom > 0), tp / np.where(denom > 0, denom, 1), 0.0)
-        aos = np.where(live & (denom > 0), sim / np.where(denom > 0, denom, 1), 0.0)
-    prec = np.maximum.accumulate(prec[:, ::-1], axis=1)[:, ::-1]
-    aos = np.maximum.accumulate(aos[:, ::-1], axis=1)[:, ::-1]
-    r40 = prec[:, 1:].sum(axis=1) / 40.0 * 100.0
-    r11 = prec[:, ::4].sum(axis=1) / 11.0 * 100.0
-    aos40 = aos[:, 1:].sum(axis=1) / 40.0 * 100.0
-    aos11 = aos[:, ::4].sum(axis=1) / 11.0 * 100.0
+        r = np.where(live & (denom > 0), num / np.where(denom > 0, denom, 1), 0.0)
+    return np.maximum.accumulate(r[..., ::-1], axis=-1)[..., ::-1]
+
+
+def _ap_r40(curve: np.ndarray) -> np.ndarray:
+    """AP R40 [%] of (..., 41) interpolated curves: the mean of entries 1..40."""
+    return curve[..., 1:].sum(axis=-1) / 40.0 * 100.0
+
+
+def _ap_r11(curve: np.ndarray) -> np.ndarray:
+    """AP R11 [%] of (..., 41) interpolated curves: the mean of entries 0, 4, .., 40."""
+    return curve[..., ::4].sum(axis=-1) / 11.0 * 100.0
+
+
+def evaluate_detection(gt_frames: Sequence[Labels], det_frames: Sequence[Labels],
+                       classes: Sequence[str] = CLASSES, loose: bool = False) -> DetectionResult:
+    """KITTI AP (2D, BEV, 3D, AOS; R40 and R11) of detections against ground truth, frame by frame.
+
+    Args:
+        gt_frames: per frame, the ground-truth :class:`~pipeline.kitti.files.Labels` (label_2).
+        det_frames: per frame, the detections (with scores); same length as ``gt_frames``.
+        classes: classes to evaluate, among ``CLASSES``.
+        loose: use the devkit's second set of overlap thresholds.
+    """
+    s = _setup(gt_frames, det_frames, classes, loose, METRICS)
+    classes = s.classes
+    n_c, n_l, n_m = len(classes), len(DIFFICULTIES), len(METRICS)
+    compute_aos = not bool(np.any(s.D.alpha == -10))
+
+    # pass 1: score thresholds from the true positives of the highest-score matching
+    thr, live = _thresholds(s)
+    # pass 2: TP / FP (and orientation similarity) at every threshold
+    tp, fp, sim = _pass2(s, thr, per_frame=False, with_sim=compute_aos)
+    prec = _interpolated(tp, tp + fp, live)
+    aos = _interpolated(sim, tp + fp, live)
 
     shape = (n_m, n_c, n_l)
-    r40, r11, aos40, aos11 = (x.reshape(shape) for x in (r40, r11, aos40, aos11))
+    r40, r11, aos40, aos11 = (x.reshape(shape) for x in (_ap_r40(prec), _ap_r11(prec), _ap_r40(aos), _ap_r11(aos)))
     prec_c = prec.reshape(n_m, n_c, n_l, N_SAMPLE_PTS)
     aos_c = aos.reshape(n_m, n_c, n_l, N_SAMPLE_PTS)
     ap40, ap11, curves, ngt, ovs = {}, {}, {}, {}, {}
@@ -652,9 +749,206 @@ def evaluate_detection(gt_frames: Sequence[Labels], det_frames: Sequence[Labels]
         ap11[cname]["aos"] = aos11[0, ci].copy() if compute_aos else None
         curves[cname] = {m: prec_c[mi, ci].copy() for mi, m in enumerate(METRICS)}
         curves[cname]["aos"] = aos_c[0, ci].copy() if compute_aos else None
-        ngt[cname] = n_valid[ci].copy()
-        ovs[cname] = dict(ov_table[cname])
-    return DetectionResult(classes, ovs, ap40, ap11, curves, ngt, n_frames)
+        ngt[cname] = s.n_valid[ci].copy()
+        ovs[cname] = dict(s.ov_table[cname])
+    return DetectionResult(classes, ovs, ap40, ap11, curves, ngt, s.n_frames)
+
+
+# ----------------------------------------------------------------------------------------- per-frame statistics
+@dataclass(frozen=True, eq=False)
+class _ProblemSteps:
+    """One (class, difficulty) problem as functions of the frames (all arrays read-only).
+
+    Attributes:
+        thresholds: (Q,) the distinct scores of the threshold-finding pass's true positives over all frames,
+            descending; the thresholds of any multiset of the frames are among them ("columns").
+        tp_frame, tp_col: (E,) frame and column of each of those true positives.
+        step_frame, step_col, step_tp, step_fp: (S,) a frame's final-matching TP and FP counts at column q are
+            the sums of its ``step_tp`` / ``step_fp`` at columns <= q (0 above its highest score).
+    """
+
+    thresholds: np.ndarray
+    tp_frame: np.ndarray
+    tp_col: np.ndarray
+    step_frame: np.ndarray
+    step_col: np.ndarray
+    step_tp: np.ndarray
+    step_fp: np.ndarray
+
+
+_RESAMPLE_CELLS = 1 << 22  # resamples x (columns + events) per batch of :meth:`FrameAPStatistics.ap_many`
+
+
+@dataclass(frozen=True, eq=False)
+class FrameAPStatistics:
+    """Per-frame statistics of one metric from which the KITTI AP R40 of any multiset of the frames follows.
+
+    Matching is per frame, so a multiset of frames (frame f taken ``w[f]`` times, e.g. a bootstrap resample)
+    has the concatenated true-positive scores of its frames as threshold candidates and, at each threshold,
+    the ``w``-weighted sums of the frames' TP and FP counts; :func:`evaluate_detection` on the frame list with
+    frame f repeated ``w[f]`` times gives the same AP (to rounding).
+
+    Attributes:
+        classes: evaluated classes.
+        metric: overlap metric, one of ``METRICS``.
+        loose: whether the devkit's second set of overlap thresholds was used.
+        n_frames: number of frames.
+        frame_num_gt: (n_frames, n_classes, 3) valid ground truths of each frame (easy, moderate, hard).
+        steps: per (class, difficulty), class-major, the step functions of the frames.
+    """
+
+    classes: tuple[str, ...]
+    metric: str
+    loose: bool
+    n_frames: int
+    frame_num_gt: np.ndarray
+    steps: tuple[_ProblemSteps, ...]
+
+    @property
+    def num_gt(self) -> dict[str, np.ndarray]:
+        """class -> (3,) valid ground truths over all frames (easy, moderate, hard)."""
+        total = self.frame_num_gt.sum(axis=0)
+        return {c: total[ci].copy() for ci, c in enumerate(self.classes)}
+
+    def ap(self, weights: Optional[np.ndarray] = None) -> dict[str, np.ndarray]:
+        """class -> (3,) AP R40 [%] (easy, moderate, hard) of the frames, frame f counted ``weights[f]`` times
+        ((n_frames,) non-negative integers; None: every frame once)."""
+        if weights is None:
+            weights = np.ones(self.n_frames, np.int64)
+        weights = np.asarray(weights)
+        if weights.shape != (self.n_frames,):
+            raise ValueError(f"weights must be ({self.n_frames},), got {weights.shape}")
+        row = self.ap_many(weights[None])[0]
+        return {c: row[ci].copy() for ci, c in enumerate(self.classes)}
+
+    def ap_many(self, weights: np.ndarray) -> np.ndarray:
+        """AP R40 [%] of R multisets of the frames: (R, n_frames) non-negative integer counts ->
+        (R, n_classes, 3)."""
+        w = _check_counts(weights, self.n_frames)
+        n_res = w.shape[0]
+        n_gt = w @ self.frame_num_gt.reshape(self.n_frames, len(self.steps)).astype(np.int64)
+        w_f = w.astype(np.float64)
+        out = np.zeros((n_res, len(self.steps)))
+        for p, st in enumerate(self.steps):
+            if st.thresholds.size == 0:
+                continue  # no true positive in any frame: AP 0 whatever the multiset
+            block = max(1, _RESAMPLE_CELLS // (st.thresholds.size + st.tp_frame.size + st.step_frame.size))
+            for a in range(0, n_res, block):
+                out[a:a + block, p] = _multiset_ap_r40(w_f[a:a + block], n_gt[a:a + block, p], st)
+        return out.reshape(n_res, len(self.classes), len(DIFFICULTIES))
+
+
+def _check_counts(weights: np.ndarray, n_frames: int) -> np.ndarray:
+    w = np.asarray(weights)
+    if w.ndim != 2 or w.shape[1] != n_frames:
+        raise ValueError(f"weights must be (R, {n_frames}), got {w.shape}")
+    if not (np.issubdtype(w.dtype, np.integer) or np.issubdtype(w.dtype, np.floating) or w.dtype == bool):
+        raise ValueError(f"weights must be numbers, got dtype {w.dtype}")
+    if not np.isfinite(w).all():
+        raise ValueError("weights must be finite")
+    wi = w.astype(np.int64)
+    if np.any(wi != w) or np.any(wi < 0):
+        raise ValueError("weights must be non-negative integers (how often each frame is taken)")
+    return wi
+
+
+def _column_sums(w: np.ndarray, frame: np.ndarray, col: np.ndarray, values: Sequence[Optional[np.ndarray]],
+                 n_col: int) -> list[np.ndarray]:
+    """Per value array (None: ones), the (R, n_col) cumulative sums over the columns of the values of events at
+    (frame, col), each event counted ``w[r, frame]`` times (``w`` float (R, n_frames))."""
+    n_res = w.shape[0]
+    idx = (np.arange(n_res)[:, None] * n_col + col).ravel()
+    taken = w[:, frame]
+    out = []
+    for v in values:
+        per_col = np.bincount(idx, (taken if v is None else taken * v).ravel(), minlength=n_res * n_col)
+        out.append(np.cumsum(per_col.reshape(n_res, n_col), axis=1))
+    return out
+
+
+def _multiset_ap_r40(w: np.ndarray, n_gt: np.ndarray, st: _ProblemSteps) -> np.ndarray:
+    """(R,) AP R40 [%] of one problem for (R, n_frames) float frame counts ``w`` with (R,) valid ground truths."""
+    n_res, n_col = w.shape[0], st.thresholds.size
+    rows = np.arange(n_res)[:, None]
+    n_above = _column_sums(w, st.tp_frame, st.tp_col, [None], n_col)[0]  # true positives scoring >= a column
+    n_tp = n_above[:, -1].astype(np.int64)
+    pos, live = _recall_positions(n_tp, n_gt)
+    # the column of the pos-th highest true-positive score: the number of columns with n_above <= pos (per row)
+    off = rows * (int(n_tp.max()) + 1)
+    col = np.searchsorted((n_above + off).ravel(), (pos + off).ravel(), side="right").reshape(pos.shape)
+    col = np.where(live, col - rows * n_col, 0)
+    tp, fp = (np.take_along_axis(v, col, axis=1)
+              for v in _column_sums(w, st.step_frame, st.step_col, [st.step_tp, st.step_fp], n_col))
+    return _ap_r40(_interpolated(tp, tp + fp, live))
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a = np.array(a)
+    a.setflags(write=False)
+    return a
+
+
+def frame_ap_statistics(gt_frames: Sequence[Labels], det_frames: Sequence[Labels],
+                        classes: Sequence[str] = CLASSES, metric: str = "3d",
+                        loose: bool = False) -> FrameAPStatistics:
+    """Per-frame statistics of the KITTI AP R40 of one metric, for AP of any multiset of the frames.
+
+    Runs the threshold-finding matching once (each frame's true-positive scores) and the final matching of
+    each frame at each distinct score of its own participating detections (its TP and FP counts are step
+    functions of the threshold that change only there), then maps those steps onto the true-positive scores.
+    ``FrameAPStatistics.ap()`` equals ``evaluate_detection(...).ap_r40[c][metric]``.
+
+    Args:
+        gt_frames: per frame, the ground-truth :class:`~pipeline.kitti.files.Labels` (label_2).
+        det_frames: per frame, the detections (with scores); same length as ``gt_frames``.
+        classes: classes to evaluate, among ``CLASSES``.
+        metric: "2d" (with the DontCare rule), "bev" or "3d".
+        loose: use the devkit's second set of overlap thresholds.
+    """
+    if metric not in METRICS:
+        raise ValueError(f"unknown metric {metric!r}; known: {', '.join(METRICS)}")
+    s = _setup(gt_frames, det_frames, classes, loose, (metric,))
+    n_f, n_p = s.n_frames, s.n_prob
+    tp_prob, tp_frame, tp_score = _pass1(s)
+
+    # levels: the distinct scores of each (problem, frame)'s participating detections, descending
+    lp, ld = np.nonzero(s.ig_d.reshape(n_p, s.D.frame.size) >= 0)
+    key, score = lp * n_f + s.D.frame[ld], s.D.score[ld]
+    order = np.lexsort((-score, key))
+    key, score = key[order], score[order]
+    new = np.ones(key.size, bool)
+    new[1:] = (key[1:] != key[:-1]) | (score[1:] != score[:-1])
+    key, score = key[new], score[new]
+    first = np.ones(key.size, bool)
+    first[1:] = key[1:] != key[:-1]
+    rank = np.arange(key.size) - np.maximum.accumulate(np.where(first, np.arange(key.size), 0))
+    n_lev = int(rank.max()) + 1 if rank.size else 0
+    thr = np.full((n_p * n_f, n_lev), np.inf)
+    thr[key, rank] = score
+    tp_lev, fp_lev, _ = _pass2(s, thr.reshape(n_p, n_f, n_lev), per_frame=True)
+    tp_at = tp_lev.reshape(n_p * n_f, n_lev)[key, rank]
+    fp_at = fp_lev.reshape(n_p * n_f, n_lev)[key, rank]
+    d_tp = (tp_at - np.where(first, 0.0, np.roll(tp_at, 1))).astype(np.int64)  # change from the level above
+    d_fp = (fp_at - np.where(first, 0.0, np.roll(fp_at, 1))).astype(np.int64)
+    lev_prob, lev_frame = key // n_f, key % n_f
+
+    steps = []
+    for p in range(n_p):
+        sel, lsel = tp_prob == p, lev_prob == p
+        u = np.unique(tp_score[sel])  # ascending; column q holds the (q + 1)-th highest
+        n_col = u.size
+        col = n_col - np.searchsorted(u, score[lsel], side="right")  # first column at or below the level
+        keep = (col < n_col) & ((d_tp[lsel] != 0) | (d_fp[lsel] != 0))
+        steps.append(_ProblemSteps(
+            thresholds=_read_only(u[::-1]), tp_frame=_read_only(tp_frame[sel]),
+            tp_col=_read_only(n_col - np.searchsorted(u, tp_score[sel], side="right")),
+            step_frame=_read_only(lev_frame[lsel][keep]), step_col=_read_only(col[keep]),
+            step_tp=_read_only(d_tp[lsel][keep]), step_fp=_read_only(d_fp[lsel][keep])))
+    frame_num_gt = np.zeros((n_f, len(s.classes), len(DIFFICULTIES)), np.int64)
+    for ci in range(len(s.classes)):
+        for li in range(len(DIFFICULTIES)):
+            frame_num_gt[:, ci, li] = np.bincount(s.G.frame[s.ig_g[ci, li] == 0], minlength=n_f)
+    return FrameAPStatistics(s.classes, metric, bool(loose), n_f, _read_only(frame_num_gt), tuple(steps))
 
 
 # ----------------------------------------------------------------------------------------- files

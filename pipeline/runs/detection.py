@@ -77,6 +77,8 @@ def register(groups) -> None:
     t.add_argument("--workers", type=int, default=1,
                    help="worker processes for the depth maps and frustums it needs first (default 1)")
     t.add_argument("--input", required=True, choices=DETECTION_INPUTS, help="point source of the frustums")
+    t.add_argument("--seed", type=int, default=None,
+                   help="train this training seed only (default: every seed of detection.seeds, one after another)")
     t.add_argument("--export-pickle", action="store_true",
                    help="also write the training frustums in F-PointNet's own pickle layout")
     t.set_defaults(func=run_train)
@@ -98,6 +100,10 @@ def register(groups) -> None:
                    help="train each input's detector on the train split first (cached) and use those weights")
     r.add_argument("--export-pickle", action="store_true",
                    help="also write the frustums in F-PointNet's own pickle layout")
+    r.add_argument("--worlds", default=None, metavar="SEEDS",
+                   help="also score on the val splits of synthetic worlds rendered apart from the training world "
+                   "(preset valworld, these seeds, e.g. 1,2; rendered on first use) and report the spread over "
+                   "them (worlds.json / worlds.md); embedded data only")
     r.set_defaults(func=run_predict)
 
 
@@ -273,83 +279,124 @@ def frustum_stage(split: str, name: str, frames: Sequence[ObjectFrame], cfg: Exp
 
 
 # ----------------------------------------------------------------------------------------- training
-def train_config(dc: DetectionConfig):
+def train_config(dc: DetectionConfig, seed: int):
+    """The trainer's settings for training seed ``seed`` of the detection section."""
     from detection.train import TrainConfig
 
     return TrainConfig(width=dc.width, n_points=dc.n_points, n_object_points=dc.m_points, epochs=dc.epochs,
                        batch_size=dc.batch_size, lr=dc.lr, lr_decay=dc.lr_decay, decay_every=dc.decay_every,
                        min_lr=dc.min_lr, weight_decay=dc.weight_decay, flip=dc.flip, shift=dc.shift,
-                       dropout=dc.dropout, seed=dc.seed, device=dc.device, classes=CLASSES)
+                       dropout=dc.dropout, seed=int(seed), device=dc.device, classes=CLASSES,
+                       class_balance=dc.class_balance, patience=dc.patience, min_delta=dc.min_delta,
+                       min_epochs=dc.min_epochs)
 
 
 TRAIN_KEYS = ("width", "n_points", "m_points", "epochs", "batch_size", "lr", "lr_decay", "decay_every", "min_lr",
               "weight_decay", "flip", "shift", "dropout", "jitter", "augment_per_box", "min_box_height_px",
-              "max_train_frames", "seed", "dense_policy")
+              "max_train_frames", "seed", "dense_policy", "class_balance", "holdout_frames", "patience",
+              "min_delta", "min_epochs")
+"""The detection keys a training stage depends on (the training seed enters as the stage's extra)."""
+
+
+def split_holdout_frames(frames: Sequence[ObjectFrame], k: int) -> tuple[list[ObjectFrame], list[ObjectFrame]]:
+    """(training frames, held-out frames): the last ``k`` train frames by id are held out (a block of a drive,
+    so that no held-out object is seen from a neighbouring training frame but at the block's edge)."""
+    frames = sorted(frames, key=lambda f: f.frame_id)
+    if k <= 0:
+        return frames, []
+    if k >= len(frames):
+        raise DataError(f"holdout_frames {k} leaves nothing to train on: the train split has {len(frames)} frames")
+    return frames[:-k], frames[-k:]
+
+
+def detector_name(seed: int) -> str:
+    """The file stem of training seed ``seed``'s detector: ``seed<k>``."""
+    return f"seed{int(seed)}"
 
 
 @dataclass(frozen=True)
 class TrainedDetector:
-    """A trained input's detector: weights file, final epoch loss, frustums and frames it saw."""
+    """A trained detector of one input and seed: weights file, held-out and final losses, what it saw."""
 
     input: str
+    seed: int
     weights: Path
     final_loss: Optional[float]
     frustums: int
     frames: int
+    best_epoch: Optional[int] = None
+    epochs: int = 0
+    stop_reason: str = ""
 
 
-def train_input(name: str, cfg: ExperimentConfig, src: DataSource, out: Path, *, workers: int = 1,
-                export_pickle: bool = False, progress: Optional[Callable[[str], None]] = None) -> TrainedDetector:
-    """Train the detector of input ``name`` on the train split (cached); weights in ``<out>/detection/weights``."""
+def train_input(name: str, cfg: ExperimentConfig, src: DataSource, out: Path, *, seed: Optional[int] = None,
+                workers: int = 1, export_pickle: bool = False,
+                progress: Optional[Callable[[str], None]] = None) -> TrainedDetector:
+    """Train input ``name``'s detector with training seed ``seed`` (default the first of ``detection.seeds``) on
+    the train split, less its held-out frames (cached); weights ``<out>/detection/weights/<input>/seed<k>.pt``."""
     from detection.export import shard_path
     from detection.train import save_checkpoint, train
     from pipeline.stages import Stage, run_stage
     from pipeline.torchutil import dist_env
 
     dc = cfg.detection
+    seed = dc.seeds[0] if seed is None else int(seed)
     frames = ObjectLayout(src.root).frames("train")
     if dc.max_train_frames is not None:
         frames = frames[: dc.max_train_frames]
     if not frames:
         raise DataError("no train frames with a scan and an image", ObjectLayout(src.root).split_file("train"))
+    train_frames, held = split_holdout_frames(frames, dc.holdout_frames)
     source, policy = input_source(name, dc)
     if source != "sparse":
         ensure_depth(frames, (source,), cfg, out, src.root, workers=workers, desc="depth train")
-    fs = frustum_stage("train", name, frames, cfg, out, src.root, n_points=dc.n_points, workers=workers,
-                       export_pickle=export_pickle)
+    fs_all = frustum_stage("train", name, frames, cfg, out, src.root, n_points=dc.n_points, workers=workers,
+                           export_pickle=export_pickle)
+    held_ids = np.array([int(f.frame_id) for f in held], np.int64)
+    is_held = np.isin(fs_all.frame_ids, held_ids)
+    fs, holdout = fs_all.select(~is_held), fs_all.select(is_held)
     if len(fs) < 2:
         raise DataError(f"only {len(fs)} training frustums for input {name!r}: too few to train",
                         out / "detection" / "frustums" / "train" / name)
-    tcfg = train_config(dc)
-    train_dir = out / "detection" / "train" / name
-    weights = out / "detection" / "weights" / f"{name}.pt"
-    stage = Stage(f"train-detection-{name}", train_dir, dc, TRAIN_KEYS,
+    tcfg = train_config(dc, seed)
+    stem = detector_name(seed)
+    train_dir = out / "detection" / "train" / name / stem
+    weights = out / "detection" / "weights" / name / f"{stem}.pt"
+    stage = Stage(f"train-detection-{name}-{stem}", train_dir, dc, TRAIN_KEYS,
                   inputs=[shard_path(out / "detection" / "frustums" / "train" / name, "train", source, policy)],
-                  extra={"input": name, "source": source, "policy": policy, "weights": str(weights)})
+                  extra={"input": name, "source": source, "policy": policy, "weights": str(weights),
+                         "train_seed": seed})
+    extra = {"input": name, "source": source, "policy": policy, "data": src.label, "frustums": len(fs),
+             "holdout_frustums": len(holdout), "frames": len(train_frames), "holdout_frames": len(held),
+             "train_seed": seed}
+    if source in NETWORK_KINDS:  # which completion model made the training depth maps
+        w = completion_weights(cfg.completion)
+        extra["completion_weights"] = {"path": str(w), "sha256": hashlib.sha256(w.read_bytes()).hexdigest()}
 
     def work(d: Path) -> dict:
-        res = train(fs, tcfg, d, log=progress)  # resumes last.pt only if made with these settings and frustums
-        extra = {"input": name, "source": source, "policy": policy, "data": src.label, "frustums": len(fs),
-                 "frames": len(frames)}
-        if source in NETWORK_KINDS:  # which completion model made the training depth maps
-            w = completion_weights(cfg.completion)
-            extra["completion_weights"] = {"path": str(w), "sha256": hashlib.sha256(w.read_bytes()).hexdigest()}
+        # resumes last.pt only if made with these settings and frustums; keeps the best held-out epoch
+        res = train(fs, tcfg, d, holdout_set=holdout if len(holdout) else None, log=progress)
+        kept = res.best_epoch if res.best_epoch is not None else len(res.history) - 1
         if dist_env().is_main:  # under torchrun, rank 0 exports the weights
-            save_checkpoint(weights, res.model, None, tcfg.epochs - 1, tcfg, res.history, extra, data=res.data)
-        last = res.history[-1] if res.history else {}
-        return {"weights": str(weights), "final_loss": last.get("total"), "epochs": tcfg.epochs,
-                "frustums": len(fs), "frames": len(frames), "data": src.label}
+            save_checkpoint(weights, res.model, None, kept, tcfg, res.history,
+                            {**extra, "best_epoch": kept, "stop_reason": res.stop_reason}, data=res.data)
+        last = res.history[kept] if res.history else {}
+        return {"weights": str(weights), "final_loss": last.get("total"), "holdout_loss": last.get("holdout_loss"),
+                "best_epoch": kept, "epochs": len(res.history), "stop_reason": res.stop_reason,
+                "frustums": len(fs), "frames": len(train_frames), "data": src.label}
 
     m = run_stage(stage, work)
+    r = m.get("results", {})
     if not weights.is_file() and dist_env().is_main:  # stage complete, exported weights removed: export again
         from detection.train import frustum_digest, load_model
 
-        model, meta = load_model(train_dir / "last.pt")
+        kept_file = train_dir / ("best.pt" if (train_dir / "best.pt").is_file() else "last.pt")
+        model, meta = load_model(kept_file)
         save_checkpoint(weights, model, None, int(meta["epoch"]), tcfg, list(meta.get("history", [])),
-                        {"input": name, "source": source, "policy": policy, "data": src.label,
-                         "frustums": len(fs), "frames": len(frames)}, data=frustum_digest(fs))
-    r = m.get("results", {})
-    return TrainedDetector(name, weights, r.get("final_loss"), len(fs), len(frames))
+                        {**extra, "best_epoch": int(meta["epoch"]), "stop_reason": r.get("stop_reason", "")},
+                        data=frustum_digest(fs))
+    return TrainedDetector(name, seed, weights, r.get("final_loss"), len(fs), len(train_frames), r.get("best_epoch"),
+                           int(r.get("epochs") or 0), str(r.get("stop_reason") or ""))
 
 
 def run_train(args: argparse.Namespace) -> int:
@@ -357,12 +404,16 @@ def run_train(args: argparse.Namespace) -> int:
 
     cfg = experiment_config(args)
     src = data_for(args, cfg)
-    log_path = setup_run_log(args.out / "detection" / "train" / args.input)
-    res = train_input(args.input, cfg, src, args.out, workers=args.workers, export_pickle=args.export_pickle,
-                      progress=lambda m: print(m, flush=True))
-    print(f"input {res.input}: {res.frustums} training frustums from {res.frames} frames ({src.label}); "
-          f"final loss {res.final_loss if res.final_loss is None else round(res.final_loss, 4)}")
-    print(f"weights: {res.weights} (log {log_path})")
+    seeds = cfg.detection.seeds if args.seed is None else (args.seed,)
+    for seed in seeds:
+        log_path = setup_run_log(args.out / "detection" / "train" / args.input / detector_name(seed))
+        res = train_input(args.input, cfg, src, args.out, seed=seed, workers=args.workers,
+                          export_pickle=args.export_pickle, progress=lambda m: print(m, flush=True))
+        loss = None if res.final_loss is None else round(res.final_loss, 4)
+        print(f"input {res.input}, seed {seed}: {res.frustums} training frustums from {res.frames} frames "
+              f"({src.label}); kept epoch {res.best_epoch} of {res.epochs} ({res.stop_reason or 'done'}), "
+              f"loss {loss}")
+        print(f"weights: {res.weights} (log {log_path})")
     return 0
 
 
@@ -385,24 +436,78 @@ def load_detections(path: Path, layout: ObjectLayout, split: str):
     return dets
 
 
-def load_detector(name: str, weights_dir: Path, cfg: DetectionConfig, device: str):
-    """The model and meta of ``<weights_dir>/<name>.pt``; DataError when missing or not covering the classes."""
+@dataclass(frozen=True)
+class Detector:
+    """One trained detector of an input: its label (``seed<k>``; empty for a single ``<input>.pt``), model, meta
+    and file."""
+
+    label: str
+    model: object
+    meta: dict
+    path: Path
+
+    def results_dir(self, run_dir: Path, name: str) -> Path:
+        """Where its KITTI result files go: ``<run>/<input>/seed<k>/data`` (``<run>/<input>/data`` for a single
+        detector file)."""
+        return run_dir / name / self.label / "data" if self.label else run_dir / name / "data"
+
+
+def detector_files(name: str, weights_dir: Path, cfg: DetectionConfig) -> list[Path]:
+    """The checkpoints of input ``name`` in ``weights_dir``: ``<name>/seed<k>.pt`` for every seed of
+    ``detection.seeds`` when the folder ``<name>/`` exists, else the single file ``<name>.pt``.
+
+    DataError naming the first missing file.
+    """
+    folder = weights_dir / name
+    if folder.is_dir():
+        paths = [folder / f"{detector_name(k)}.pt" for k in cfg.seeds]
+        missing = [q for q in paths if not q.is_file()]
+        if missing:
+            raise DataError(f"no checkpoint for input {name!r}, training seed {missing[0].stem[4:]} (train it with "
+                            f"`pipeline train detection --input {name} --seed {missing[0].stem[4:]}`, or set "
+                            "detection.seeds to the seeds present)", missing[0])
+        return paths
+    single = weights_dir / f"{name}.pt"
+    if not single.is_file():
+        raise DataError(f"no checkpoint for input {name!r} (neither {folder}/seed<k>.pt nor {single.name}; train it "
+                        f"with `pipeline train detection --input {name}`, or run with --train)", single)
+    return [single]
+
+
+def load_detectors(name: str, weights_dir: Path, cfg: DetectionConfig, device: str) -> list[Detector]:
+    """Every detector of input ``name`` (:func:`detector_files`), in eval mode on ``device``."""
     from detection.train import load_model
     from pipeline.torchutil import device_for
 
-    path = weights_dir / f"{name}.pt"
-    if not path.is_file():
-        raise DataError(f"no checkpoint for input {name!r} (train it with `pipeline train detection --input "
-                        f"{name}`, or run with --train)", path)
-    model, meta = load_model(path, CLASSES, map_location=device_for(device))
-    extra = dict(meta.get("extra", {}))
-    src_pol = input_source(name, cfg)
-    if extra.get("input") not in (None, name):
-        log.warning("%s was trained for input %r, used here for %r", path, extra.get("input"), name)
-    if "policy" in extra and (extra.get("source"), extra.get("policy")) != src_pol:
-        log.warning("%s was trained on %s/%s frustums, evaluated on %s/%s", path, extra.get("source"),
-                    extra.get("policy"), *src_pol)
-    return model, meta, path
+    out = []
+    for path in detector_files(name, weights_dir, cfg):
+        model, meta = load_model(path, CLASSES, map_location=device_for(device))
+        extra = dict(meta.get("extra", {}))
+        src_pol = input_source(name, cfg)
+        if extra.get("input") not in (None, name):
+            log.warning("%s was trained for input %r, used here for %r", path, extra.get("input"), name)
+        if "policy" in extra and (extra.get("source"), extra.get("policy")) != src_pol:
+            log.warning("%s was trained on %s/%s frustums, evaluated on %s/%s", path, extra.get("source"),
+                        extra.get("policy"), *src_pol)
+        out.append(Detector(path.stem if path.parent.name == name else "", model, meta, path))
+    return out
+
+
+def detections_as_labels(dets, frame_ids: Sequence[int]) -> list:
+    """The 2D detections of each frame as result labels (2D box and score; no 3D box, alpha -10), to score the 2D
+    detector's own AP_2D."""
+    from pipeline.kitti.files import Labels
+
+    out = []
+    for fid in frame_ids:
+        sel = np.nonzero(dets.frame_ids == fid)[0]
+        n = sel.size
+        far = np.stack([np.arange(n) * 10.0, np.zeros(n), np.full(n, 1e4)], axis=1)  # 3D boxes that overlap nothing
+        out.append(Labels(type=dets.classes[sel].astype("<U16"), truncated=np.full(n, -1.0),
+                          occluded=np.full(n, -1, np.int64), alpha=np.full(n, -10.0),
+                          bbox=dets.boxes[sel].astype(np.float64), dimensions=np.ones((n, 3)), location=far,
+                          rotation_y=np.zeros(n), score=dets.scores[sel].astype(np.float64)))
+    return out
 
 
 # ----------------------------------------------------------------------------------------- run
@@ -415,15 +520,28 @@ class DetectionRunResult:
     complete: bool
 
 
+def _mean_objects(per_seed: list[dict]) -> dict:
+    """Mean over seeds of :meth:`ObjectMatches.summary` values (the object count is the same for every seed)."""
+    out: dict = {"objects": per_seed[0]["objects"]}
+    for k in ("matched_share", "median_best_iou_3d", "median_centre_error_m"):
+        vals = [d[k] for d in per_seed if d[k] is not None]
+        out[k] = float(np.mean(vals)) if vals else None
+    return out
+
+
 def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: str = "val",
                   inputs: Sequence[str] = ("sparse", "dense", "dense_pp"), detections_path: Optional[Path] = None,
                   weights_dir: Optional[Path] = None, train_first: bool = False, workers: int = 1,
                   shard: Shard = Shard(), export_pickle: bool = False,
                   progress: Optional[Callable[[str], None]] = None) -> DetectionRunResult:
-    """Depth maps, frustums, inference, result files, AP and reports for ``inputs`` on ``split``."""
+    """Depth maps, frustums, inference, result files, AP, the comparison protocol and reports for ``inputs``."""
     from detection.infer import labels_by_frame, predict
-    from pipeline.eval.detection import evaluate_detection, format_table, read_detection_frames
-    from pipeline.kitti.files import write_labels
+    from pipeline.eval.ap_bootstrap import paired_bootstrap
+    from pipeline.eval.detection import evaluate_detection, format_table, frame_ap_statistics, read_detection_frames
+    from pipeline.eval.detection_objects import match_objects
+    from pipeline.kitti.files import read_labels, write_labels
+    from pipeline.runs.detection_figures import write_ap_figure
+    from pipeline.runs.detection_report import SeededAP, paper_claims
 
     dc = cfg.detection
     layout = ObjectLayout(src.root)
@@ -444,56 +562,139 @@ def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: s
                     det_path, len(frames), split)
 
     # detectors first: a missing checkpoint should fail before any long work
-    models: dict = {}
+    detectors: dict[str, list[Detector]] = {}
     if not train_first:
         wdir = Path(weights_dir) if weights_dir is not None else (
             Path(dc.weights_dir) if dc.weights_dir else DEFAULT_WEIGHTS_DIR)
         for name in inputs:
-            models[name] = load_detector(name, wdir, dc, dc.device)
+            detectors[name] = load_detectors(name, wdir, dc, dc.device)
     kinds = [input_source(n, dc)[0] for n in inputs if n != "sparse"]
     maps = ensure_depth(frames, kinds, cfg, out, src.root, workers=workers, shard=shard, desc=f"depth {split}")
     if not shard.is_whole or not maps.complete:
         return DetectionRunResult({}, None, False)
     if train_first:
         for name in inputs:
-            t = train_input(name, cfg, src, out, workers=workers, export_pickle=export_pickle, progress=progress)
-            models[name] = load_detector(name, t.weights.parent, dc, dc.device)
+            for seed in dc.seeds:
+                t = train_input(name, cfg, src, out, seed=seed, workers=workers, export_pickle=export_pickle,
+                                progress=progress)
+            detectors[name] = load_detectors(name, t.weights.parent.parent, dc, dc.device)
 
     run_dir = out / "detection" / split
     ids = [f.frame_id for f in frames]
-    blocks: dict = {}
-    frustum_counts: dict[str, int] = {}
-    results_by_input: dict = {}
+    ids_int = [int(i) for i in ids]
+    gts = [read_labels(f.label_2) for f in frames]
+    frustum_sets: dict = {}
+
+    def frustums(name: str, n_points: int):
+        if (name, n_points) not in frustum_sets:
+            frustum_sets[(name, n_points)] = frustum_stage(
+                split, name, frames, cfg, out, src.root, n_points=n_points, detections=dets,
+                detections_path=det_path, workers=workers, export_pickle=export_pickle)
+        return frustum_sets[(name, n_points)]
+
+    cross: dict[str, dict[str, list]] = {d: {f: [] for f in inputs} for d in inputs}
+    own: dict[str, list] = {d: [] for d in inputs}
     notes: dict[str, str] = {}
+    valid_gt: dict = {}
     for name in inputs:
-        model, meta, wpath = models[name]
-        fs = frustum_stage(split, name, frames, cfg, out, src.root, n_points=model.n_points, detections=dets,
-                           detections_path=det_path, workers=workers, export_pickle=export_pickle)
-        pred = predict(model, fs, batch_size=dc.infer_batch_size, device=next(model.parameters()).device,
-                       classes=CLASSES, seed=dc.seed)
-        per_frame = labels_by_frame(pred, [int(i) for i in ids])
-        data_dir = run_dir / name / "data"
-        data_dir.mkdir(parents=True, exist_ok=True)
-        for stale in data_dir.glob("*.txt"):
-            if stale.stem not in ids:
-                stale.unlink()
-        for fid in ids:
-            write_labels(data_dir / f"{fid}.txt", per_frame[int(fid)])
-        _, gts, det_frames = read_detection_frames(frames[0].label_2.parent, data_dir, ids)
-        res = evaluate_detection(gts, det_frames, CLASSES)
-        blocks[name] = ap_block(res)
-        frustum_counts[name] = len(fs)
-        results_by_input[name] = {int(fid): d for fid, d in zip(ids, det_frames)}
-        extra = dict(meta.get("extra", {}))
-        notes[name] = (f"{wpath} (width {model.width:g}, N {model.n_points}, M {model.n_object_points}, "
-                       f"{int(meta.get('epoch', -1)) + 1} epochs, trained on {extra.get('data', 'unknown data')})")
-        log.info("detection %s %s:\n%s", split, name, format_table(res, 40))
-    summary = DetectionSummary(src.label, split, len(frames), blocks, frustum_counts)
+        for d in detectors[name]:
+            for fr_name in inputs:
+                fs = frustums(fr_name, d.model.n_points)
+                pred = predict(d.model, fs, batch_size=dc.infer_batch_size, device=next(d.model.parameters()).device,
+                               classes=CLASSES, seed=dc.seed)
+                per_frame = labels_by_frame(pred, ids_int)
+                if fr_name == name:  # the detector on its own input: KITTI result files, scored as written
+                    data_dir = d.results_dir(run_dir, name)
+                    data_dir.mkdir(parents=True, exist_ok=True)
+                    for stale in data_dir.glob("*.txt"):
+                        if stale.stem not in ids:
+                            stale.unlink()
+                    for fid in ids:
+                        write_labels(data_dir / f"{fid}.txt", per_frame[int(fid)])
+                    det_frames = read_detection_frames(frames[0].label_2.parent, data_dir, ids)[2]
+                    own[name].append(det_frames)
+                else:
+                    det_frames = [per_frame[i] for i in ids_int]
+                res = evaluate_detection(gts, det_frames, CLASSES)
+                valid_gt = {c: [int(x) for x in res.num_gt[c]] for c in CLASSES}
+                cross[name][fr_name].append(ap_block(res))
+                if fr_name == name:
+                    log.info("detection %s %s %s:\n%s", split, name, d.label, format_table(res, 40))
+        first = detectors[name][0]
+        extra = dict(first.meta.get("extra", {}))
+        notes[name] = (f"{len(detectors[name])} detector(s) {', '.join(str(d.path) for d in detectors[name])} "
+                       f"(width {first.model.width:g}, N {first.model.n_points}, M {first.model.n_object_points}, "
+                       f"trained on {extra.get('data', 'unknown data')})")
+
+    seeded = {n: SeededAP(tuple(cross[n][n])) for n in inputs}
+    cross_seeded = {d: {f: SeededAP(tuple(v)) for f, v in row.items()} for d, row in cross.items()} \
+        if len(inputs) > 1 else {}
+    boot = {"resamples": dc.bootstrap_resamples, "seed": dc.seed, "level": 0.95, "resample_seeds": True,
+            "unit": "val frame"}
+    stats = {n: [frame_ap_statistics(gts, df, CLASSES, "3d") for df in own[n]] for n in inputs}
+
+    def bootstrap(a: str, b: str) -> dict:
+        return paired_bootstrap(stats[a], stats[b], n_resamples=dc.bootstrap_resamples, seed=dc.seed,
+                                resample_seeds=True)
+
+    delta_objs = {n: bootstrap(n, "sparse") for n in inputs if n != "sparse"} if "sparse" in inputs else {}
+    pp = bootstrap("dense_pp", "dense") if {"dense", "dense_pp"} <= set(inputs) else None
+    claims = paper_claims(delta_objs, pp)
+    fill = {n: frustums(n, detectors[n][0].model.n_points).depth_fill() for n in inputs}
+    objects = {n: {c: _mean_objects([match_objects(gts, df, c).summary() for df in own[n]]) for c in CLASSES}
+               for n in inputs}
+    d2 = evaluate_detection(gts, detections_as_labels(dets, ids_int), CLASSES)
+    detector_2d = {c: ap_block(d2)[c].ap_2d for c in CLASSES}
+    summary = DetectionSummary(
+        src.label, split, len(frames), seeded, {n: len(frustums(n, detectors[n][0].model.n_points)) for n in inputs},
+        cross=cross_seeded, deltas={n: {c: b.to_json() for c, b in v.items()} for n, v in delta_objs.items()},
+        claims=claims, fill=fill, objects=objects, detector_2d=detector_2d, valid_gt=valid_gt,
+        bootstrap=boot if delta_objs else None)
     write_text_atomic(run_dir / "summary.json", json.dumps(summary.to_json(), indent=2) + "\n")
     write_text_atomic(run_dir / "summary.md", markdown_summary(summary, src.label, src.is_synthetic, notes))
+    results_by_input = {n: dict(zip(ids_int, own[n][0])) for n in inputs}
     write_figures(run_dir / "figures", frames, {n: input_source(n, dc) for n in inputs}, results_by_input,
                   maps, dc)
+    write_ap_figure(run_dir / "figures" / "ap3d_moderate.png", summary)
     return DetectionRunResult(summary.to_json(), run_dir / "summary.json", True)
+
+
+def parse_world_seeds(text: Optional[str]) -> tuple[int, ...]:
+    """``1,2`` -> (1, 2); DataError for anything but distinct non-negative integers."""
+    if text is None:
+        return ()
+    try:
+        seeds = tuple(int(t) for t in text.split(",") if t.strip())
+    except ValueError:
+        raise DataError(f"--worlds must list world seeds, e.g. 1,2; got {text!r}") from None
+    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        raise DataError(f"--worlds must list distinct world seeds >= 0, e.g. 1,2; got {text!r}")
+    return seeds
+
+
+WORLD_PRESET = "valworld"
+
+
+def run_worlds(cfg: ExperimentConfig, main: DetectionRunResult, seeds: Sequence[int], out: Path, *, split: str,
+               inputs: Sequence[str], weights_dir: Optional[Path], workers: int, train_world: str) -> Path:
+    """Score the same detectors on the val splits of worlds rendered apart (preset :data:`WORLD_PRESET`, these
+    seeds) and write ``worlds.json`` / ``worlds.md`` beside the main summary; returns worlds.json's path."""
+    from pipeline.runs.detection_report import markdown_worlds, world_spread
+
+    summaries = {train_world: main.summary}
+    unseen = []
+    for k in seeds:
+        name = f"{WORLD_PRESET}-seed{k}"
+        wsrc = resolve_data(None, "object", WORLD_PRESET, k, workers)
+        r = run_detection(cfg, wsrc, out / "detection" / "worlds" / name, split="val", inputs=inputs,
+                          weights_dir=weights_dir, workers=workers)
+        summaries[name] = r.summary
+        unseen.append(name)
+    spread = world_spread(summaries, unseen)
+    run_dir = main.summary_path.parent
+    write_text_atomic(run_dir / "worlds.json", json.dumps(spread, indent=2) + "\n")
+    write_text_atomic(run_dir / "worlds.md", markdown_worlds(spread, split))
+    return run_dir / "worlds.json"
 
 
 def run_predict(args: argparse.Namespace) -> int:
@@ -501,6 +702,10 @@ def run_predict(args: argparse.Namespace) -> int:
 
     cfg = experiment_config(args)
     inputs = parse_inputs(args.inputs, cfg.detection.inputs)
+    worlds = parse_world_seeds(args.worlds)
+    if worlds and (args.data not in (None, "embedded") or cfg.data.root is not None or args.split != "val"):
+        raise DataError("--worlds scores the embedded synthetic default's val split on other synthetic worlds: "
+                        "use it without --data (and data.root) and with --split val")
     src = data_for(args, cfg)
     setup_run_log(args.out / "detection" / args.split)
     res = run_detection(cfg, src, args.out, split=args.split, inputs=inputs, detections_path=args.detections,
@@ -511,8 +716,15 @@ def run_predict(args: argparse.Namespace) -> int:
         return 0
     print((res.summary_path.parent / "summary.md").read_text())
     print(f"summary: {res.summary_path}")
+    if worlds:
+        weights = args.weights if not args.train else args.out / "detection" / "weights"
+        path = run_worlds(cfg, res, worlds, args.out, split=args.split, inputs=inputs, weights_dir=weights,
+                          workers=args.workers, train_world=f"{cfg.data.synth_preset}-seed{cfg.data.synth_seed}")
+        print(path.with_suffix(".md").read_text())
+        print(f"worlds: {path}")
     return 0
 
 
 __all__ = ["register", "run_detection", "train_input", "ensure_depth", "frustum_stage", "load_detections",
-           "markdown_summary", "DetectionRunResult", "TrainedDetector"]
+           "load_detectors", "detector_files", "markdown_summary", "Detector", "DetectionRunResult",
+           "TrainedDetector"]

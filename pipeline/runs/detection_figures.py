@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -66,4 +66,59 @@ def write_figures(fig_dir: Path, frames: Sequence[ObjectFrame], sources: Mapping
     return written
 
 
-__all__ = ["write_figures"]
+def write_ap_figure(path: Path, summary) -> Optional[Path]:
+    """Moderate AP_3D per class and input (bars: mean over seeds, error bars: their std) and, beside it, each
+    input's difference to sparse LiDAR with its bootstrap interval. ``summary``: a DetectionSummary."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from pipeline.fsutil import atomic_path
+
+    names = list(summary.inputs)
+    if not names:
+        return None
+    mod = 1
+    fig, axes = plt.subplots(1, 2 if summary.deltas else 1, figsize=(11 if summary.deltas else 6, 3.8),
+                             squeeze=False)
+    ax = axes[0, 0]
+    x = np.arange(len(CLASSES))
+    w = 0.8 / len(names)
+    for i, n in enumerate(names):
+        b = summary.inputs[n]
+        mean = [b.mean(c, "3d")[mod] for c in CLASSES]
+        std = [b.std(c, "3d")[mod] for c in CLASSES]
+        ax.bar(x + (i - (len(names) - 1) / 2) * w, [np.nan if v is None else v for v in mean], w,
+               yerr=[0 if v is None else v for v in std], capsize=3, label=f"{n} ({b.seeds} seeds)")
+    ax.set_xticks(x, CLASSES)
+    ax.set_ylabel("moderate AP_3D (R40) [%]")
+    ax.set_ylim(0, 100)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{summary.split}: {summary.data}", fontsize=8)
+    if summary.deltas:
+        ax = axes[0, 1]
+        dn = list(summary.deltas)
+        w = 0.8 / len(dn)
+        for i, n in enumerate(dn):
+            d = [summary.deltas[n][c]["delta"][mod] for c in CLASSES]
+            lo = [summary.deltas[n][c]["ci95"][mod][0] for c in CLASSES]
+            hi = [summary.deltas[n][c]["ci95"][mod][1] for c in CLASSES]
+            err = np.array([[dv - lv for dv, lv in zip(d, lo)], [hv - dv for dv, hv in zip(d, hi)]])
+            ax.errorbar(x + (i - (len(dn) - 1) / 2) * w, d, yerr=err, fmt="o", capsize=4, label=f"{n} - sparse")
+        ax.axhline(0, color="k", lw=0.8)
+        ax.set_xticks(x, CLASSES)
+        ax.set_ylabel("moderate AP_3D difference [points]")
+        ax.set_title("paired bootstrap, 95 % intervals", fontsize=8)
+        ax.grid(axis="y", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    return path
+
+
+__all__ = ["write_figures", "write_ap_figure"]

@@ -136,6 +136,11 @@ PRESETS: dict[str, SynthPreset] = {
     # 01 gives the vocabulary's images and a second, shorter drive: 250 frames keep the render under 10 min
     "default": SynthPreset("default", train_drives=6, val_drives=2, frames_per_drive=50, odometry_sequences=2,
                            odometry_frames=500, later_sequence_frames=250, chunk_frames=25),
+    # a world to validate on, rendered apart from the default's (another seed: other streets, buildings, car
+    # models, placements and simulated 2D detections): two val drives as the default's val split, one short
+    # train drive (the layout needs a train split) and no odometry
+    "valworld": SynthPreset("valworld", train_drives=1, val_drives=2, frames_per_drive=50, odometry_sequences=0,
+                            chunk_frames=25),
     "large": SynthPreset("large", train_drives=40, val_drives=10, frames_per_drive=80, odometry_sequences=2,
                          odometry_frames=1100, chunk_frames=25),
 }

@@ -15,7 +15,7 @@ from detection.train import (
     FrustumDataset,
     TrainConfig,
     load_model,
-    make_loader,
+    epoch_batches,
     read_checkpoint,
     save_checkpoint,
     train,
@@ -166,13 +166,15 @@ def test_exported_weights_record_the_training_hash(tmp_path, rng):
 
 def test_batch_size_is_the_global_batch(rng):
     ds = FrustumDataset(_labelled_set(rng, f=24), cfg=_tiny())
-    loader, sampler = make_loader(ds, _tiny(batch_size=12), DistEnv(1, 2, 1))
-    assert loader.batch_size == 6 and sampler is not None and len(sampler) == 12  # 24 frustums, half per rank
-    assert sum(b["points"].shape[0] for b in loader) == 12
-    loader, sampler = make_loader(ds, _tiny(batch_size=12), DistEnv())
-    assert loader.batch_size == 12 and sampler is None
+    two = [epoch_batches(ds, _tiny(batch_size=12), DistEnv(r, 2, r), epoch=0) for r in (0, 1)]
+    assert [len(i) for i, _ in two[0]] == [6, 6]  # 24 frustums, 12 per rank, 6 per step
+    pos = np.concatenate([q for b in two for _, q in b])
+    assert sorted(pos.tolist()) == list(range(24))  # the ranks split the epoch's positions
+    one = epoch_batches(ds, _tiny(batch_size=12), DistEnv(), epoch=0)
+    assert [len(i) for i, _ in one] == [12, 12]
+    assert sorted(np.concatenate([i for i, _ in one]).tolist()) == list(range(24))  # a permutation
     with pytest.raises(ValueError, match="below the 2 needed"):
-        make_loader(ds, _tiny(batch_size=3), DistEnv(0, 2, 0))  # 1 per rank: BatchNorm cannot train
+        epoch_batches(ds, _tiny(batch_size=3), DistEnv(0, 2, 0), epoch=0)  # 1 per rank: BatchNorm cannot train
 
 
 def test_train_detection_offers_no_shard(capsys):
@@ -192,5 +194,32 @@ def test_every_train_config_field_is_a_training_key_or_excluded_on_purpose():
 
     from detection.train import TRAIN_KEYS
 
-    excluded = {"epochs", "device", "num_workers"}
+    excluded = {"epochs", "device", "num_workers", "patience", "min_delta", "min_epochs"}
     assert {f.name for f in fields(TrainConfig)} == set(TRAIN_KEYS) | excluded
+
+
+def test_holdout_stops_on_a_plateau_and_keeps_the_best_epoch(tmp_path, rng):
+    fs = _labelled_set(rng, f=24)
+    held = _labelled_set(np.random.default_rng(5), f=9)
+    # min_delta 0.9: only a tenfold drop counts as an improvement, so epoch 0 improves and the next two do not
+    cfg = _tiny(epochs=8, patience=2, min_delta=0.9, class_balance=1.0)
+    r = train(fs, cfg, tmp_path, holdout_set=held)
+    assert r.epochs_run == 3 and "no improvement" in r.stop_reason
+    losses = [h["holdout_loss"] for h in r.history]
+    assert all(np.isfinite(losses)) and r.best_epoch == int(np.argmin(losses))
+    best = read_checkpoint(tmp_path / "best.pt")
+    assert best["meta"]["epoch"] == r.best_epoch
+    for k, v in r.model.state_dict().items():  # the returned model holds the best epoch's weights
+        torch.testing.assert_close(v, best["model"][k])
+    # the held-out loss is the mean of the per-class mean losses, in eval mode
+    from detection.train import evaluate_loss
+
+    model, _ = load_model(tmp_path / "best.pt")
+    per_class = [evaluate_loss(model, held.select(held.types == c), cfg) for c in ("Car", "Pedestrian", "Cyclist")]
+    assert evaluate_loss(model, held, cfg) == pytest.approx(np.mean(per_class), rel=1e-5)
+    assert r.history[r.best_epoch]["holdout_loss"] == pytest.approx(np.mean(per_class), rel=1e-5)
+    # a rerun finds the stopped run and trains nothing more, keeping the same best weights
+    r2 = train(fs, cfg, tmp_path, holdout_set=held)
+    assert r2.epochs_run == 0 and r2.best_epoch == r.best_epoch
+    for k, v in r2.model.state_dict().items():
+        torch.testing.assert_close(v, best["model"][k])

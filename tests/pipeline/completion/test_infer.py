@@ -56,3 +56,25 @@ def test_timings_of_each_part_are_reported(depth_tree, tmp_path):
     rgb, sparse, gt = load_frame(DepthCompletionLayout(depth_tree).frames("val")[0])
     res = Completer.from_checkpoint(tmp_path / "m.pt", device="cpu")(rgb, sparse, gt)
     assert res.seconds > 0 and res.seconds_prepare > 0 and res.seconds_pp > 0
+
+
+@pytest.mark.parametrize("floor", [None, 0.5, 3.0])
+def test_predictions_respect_the_physical_floor(depth_tree, tmp_path, floor):
+    torch.set_num_threads(1)
+    m = DCU(width=0.05)
+    torch.nn.init.constant_(m.head.bias, -500.0)  # a residual of -500 m: every raw prediction below zero
+    meta = {**m.hparams, "rectification": True, "rectify_threshold_m": 1.0}
+    if floor is not None:
+        meta["min_depth_m"] = floor
+    save_checkpoint(tmp_path / "m.pt", m, meta)
+    rgb, sparse, gt = load_frame(DepthCompletionLayout(depth_tree).frames("val")[0])
+    res = Completer.from_checkpoint(tmp_path / "m.pt", device="cpu")(rgb, sparse, gt)
+    want = 2.0 if floor is None else floor  # checkpoints without a floor get the LiDAR's minimum range, 2 m
+    assert res.dense.min() == pytest.approx(want) and res.dense.max() == pytest.approx(want)
+
+
+def test_a_floor_outside_the_depth_range_is_the_files_fault(tmp_path):
+    m = DCU(width=0.05)
+    save_checkpoint(tmp_path / "m.pt", m, {**m.hparams, "rectification": True, "min_depth_m": 300.0})
+    with pytest.raises(DataError, match="min_depth_m"):
+        Completer.from_checkpoint(tmp_path / "m.pt")

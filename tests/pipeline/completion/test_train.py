@@ -149,7 +149,8 @@ def test_every_config_field_is_a_training_key_or_excluded_on_purpose():
     from pipeline.config import config_hash
     from pipeline.config.completion import COMPLETION_STAGE_KEYS, COMPLETION_TRAIN_KEYS
 
-    excluded = {"epochs", "loader_workers", "device", "weights", "pp_mode", "pp_threshold_m"}
+    excluded = {"epochs", "loader_workers", "device", "weights", "pp_mode", "pp_threshold_m", "min_depth_m",
+                "holdout_eval_frames", "input_cache_gib"}
     assert {f.name for f in fields(CompletionConfig)} == set(COMPLETION_TRAIN_KEYS) | excluded
     assert not excluded & set(COMPLETION_TRAIN_KEYS)
     # the training stage of `train completion` / `run ablation`: device and PP reuse it, lr and epochs do not
@@ -159,3 +160,61 @@ def test_every_config_field_is_a_training_key_or_excluded_on_purpose():
                        COMPLETION_STAGE_KEYS) == h
     assert config_hash(replace(c, lr=2e-3), COMPLETION_STAGE_KEYS) != h
     assert config_hash(replace(c, epochs=3), COMPLETION_STAGE_KEYS) != h
+
+
+def test_cached_crops_are_the_crops_read_from_disk(depth_tree):
+    from pipeline.completion.dataset import CompletionCrops
+
+    frames = DepthCompletionLayout(depth_tree).frames("train")
+    kw = dict(crop_h=32, crop_w=64, top_crop=8, seed=4, crops_per_frame=3)
+    disk, mem = CompletionCrops(frames, **kw), CompletionCrops(frames, **kw, cache_gib=1.0)
+    assert mem.cached and not disk.cached and len(mem) == len(disk) == 3 * len(frames)
+    for epoch in (0, 2):
+        disk.set_epoch(epoch)
+        mem.set_epoch(epoch)
+        for i in range(len(mem)):
+            a, b = disk[i], mem[i]
+            assert set(a) == {"rgb", "sparse", "pseudo", "gt", "pseudo_gt"} and a["rgb"].dtype == torch.float32
+            for k in a:
+                torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
+    # a frame's three crops are three windows (or flips): not the same tensor
+    mem.set_epoch(0)
+    assert not all(torch.equal(mem[0]["gt"], mem[j]["gt"]) for j in (1, 2))
+    # too little memory allowed: the same dataset without a cache
+    assert not CompletionCrops(frames, **kw, cache_gib=1e-6).cached
+
+
+def test_holdout_drive_gives_the_learning_curve(depth_tree, tmp_path):
+    import json
+    import shutil
+
+    from pipeline.completion.dataset import load_frame, prepare_inputs
+    from pipeline.completion.train import split_holdout
+    from pipeline.eval.depth import depth_errors
+
+    torch.set_num_threads(1)
+    src = depth_tree / "train" / "2011_09_26_drive_0001_sync"
+    shutil.copytree(src, depth_tree / "train" / "2011_09_26_drive_0002_sync")
+    frames = DepthCompletionLayout(depth_tree).frames("train")
+    train, held = split_holdout(frames, 1)
+    assert len(train) == len(held) == 4 and all(f.name.startswith("2011_09_26_drive_0002_sync/") for f in held)
+    out = tmp_path / "run"
+    train_completion(frames, tiny_cfg(holdout_drives=1, holdout_eval_frames=2), out, seed=0)
+    rows = list(csv.DictReader((out / "loss.csv").open()))
+    assert len(rows) == 2 and all(math.isfinite(float(r["holdout_rmse_mm"])) for r in rows)
+    assert float(rows[1]["wall_s"]) == pytest.approx(float(rows[0]["seconds"]) + float(rows[1]["seconds"]), abs=0.2)
+    meta = load_checkpoint(out / "model.pt")["meta"]
+    assert meta["train_settings"]["frames"] == 4 and meta["min_depth_m"] == 2.0  # the held-out drive is not trained on
+    # the bar the curve is read against: the pseudo depth's devkit errors on the same two frames, by hand
+    ref = json.loads((out / "holdout_pseudo.json").read_text())
+    picked = [held[0], held[-1]]
+    assert ref["frames"] == [f.name for f in picked]
+    errs = []
+    for f in picked:
+        rgb, sparse, gt = load_frame(f)
+        errs.append(depth_errors(prepare_inputs(rgb, sparse, gt).pseudo, gt, fill=True).as_report()["rmse_mm"])
+    assert ref["rmse_mm"] == pytest.approx(sum(errs) / 2)
+    from pipeline.errors import DataError
+
+    with pytest.raises(DataError, match="leaves nothing to train on"):
+        split_holdout(frames, 2)

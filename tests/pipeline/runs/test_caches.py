@@ -177,6 +177,7 @@ def test_kill_completion_predictions_then_resume(depth_tree, zero_residual, tmp_
 
 
 _TINY = ["--set", "detection.width=0.125", "--set", "detection.n_points=64", "--set", "detection.m_points=32",
+         "--set", "detection.seeds=[0]", "--set", "detection.holdout_frames=0", "--set", "detection.patience=0",
          "--set", "detection.device=cpu", "--set", "completion.device=cpu"]
 
 

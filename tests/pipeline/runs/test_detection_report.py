@@ -7,7 +7,15 @@ import json
 import numpy as np
 import pytest
 
-from pipeline.runs.detection_report import APBlock, ClassAP, DetectionSummary, ap_block, markdown_summary
+from pipeline.runs.detection_report import (
+    APBlock,
+    ClassAP,
+    DetectionSummary,
+    SeededAP,
+    ap_block,
+    markdown_summary,
+    paper_claims,
+)
 
 NONE3 = (None, None, None)
 
@@ -25,13 +33,16 @@ def test_summary_to_json_is_the_summary_json_layout():
     got = _summary().to_json()
     assert got == {
         "data": "synthetic world at /w", "split": "val", "recall_points": 40,
-        "inputs": {"sparse": {"Car": {"3d": [None, 12.345, 50.0], "bev": [None, 20.0, 30.0], "2d": [None, 40.0, 41.0]},
-                              "Pedestrian": {"3d": [1.0, 2.0, 3.0], "bev": [4.0, 5.0, 6.0], "2d": [7.0, 8.0, 9.0]},
-                              "Cyclist": {"3d": [None] * 3, "bev": [None] * 3, "2d": [None] * 3}}},
-        "frames": 4, "frustums": {"sparse": 7}}
-    # key order is part of the file: summary.json lists data, split, recall_points, inputs, frames, frustums
-    assert list(got) == ["data", "split", "recall_points", "inputs", "frames", "frustums"]
-    assert list(got["inputs"]["sparse"]["Car"]) == ["3d", "bev", "2d"]
+        "inputs": {"sparse": {"Car": {"3d": [None, 12.345, 50.0], "3d_std": [None, 0.0, 0.0],
+                                      "bev": [None, 20.0, 30.0], "bev_std": [None, 0.0, 0.0],
+                                      "2d": [None, 40.0, 41.0], "2d_std": [None, 0.0, 0.0]},
+                              "Pedestrian": {"3d": [1.0, 2.0, 3.0], "3d_std": [0.0] * 3, "bev": [4.0, 5.0, 6.0],
+                                             "bev_std": [0.0] * 3, "2d": [7.0, 8.0, 9.0], "2d_std": [0.0] * 3},
+                              "Cyclist": {k: [None] * 3 for k in ("3d", "3d_std", "bev", "bev_std", "2d", "2d_std")}}},
+        "seeds": 1, "frames": 4, "frustums": {"sparse": 7}}
+    # key order is part of the file: summary.json lists data, split, recall_points, inputs, seeds, frames, frustums
+    assert list(got) == ["data", "split", "recall_points", "inputs", "seeds", "frames", "frustums"]
+    assert list(got["inputs"]["sparse"]["Car"]) == ["3d", "3d_std", "bev", "bev_std", "2d", "2d_std"]
     assert json.loads(json.dumps(got)) == got
 
 
@@ -84,3 +95,66 @@ def test_markdown_rows_by_hand():
     assert lines[j + 4] == "| Sparse LiDAR (`sparse`) | n/a | 20.00 | 30.00 | 4.00 | 5.00 | 6.00 | n/a | n/a | n/a |"
     assert "Data: synthetic world at /w (4 frames)." in lines and "SYNTHETIC" in md
     assert lines[-1] == "- `sparse`: w/sparse.pt (tiny)" and md.endswith("\n")
+
+
+def _block(car_mod: float) -> APBlock:
+    full = ClassAP((1.0, car_mod, 3.0), (1.0, car_mod, 3.0), (1.0, car_mod, 3.0))
+    return APBlock({"Car": full, "Pedestrian": full, "Cyclist": ClassAP(NONE3, NONE3, NONE3)})
+
+
+def test_seeded_ap_mean_and_sample_std_by_hand():
+    b = SeededAP((_block(70.0), _block(74.0), _block(78.0)))
+    assert b.seeds == 3 and b.mean("Car", "3d") == (1.0, 74.0, 3.0)
+    assert b.std("Car", "3d") == pytest.approx((0.0, 4.0, 0.0))  # sample std of 70, 74, 78 (ddof 1)
+    assert b.mean("Cyclist", "bev") == NONE3 and b.std("Cyclist", "2d") == NONE3
+    s = DetectionSummary("d", "val", 3, {"sparse": b, "dense": _block(10.0)}, {"sparse": 1, "dense": 1})
+    assert s.seeds == {"sparse": 3, "dense": 1}
+    md = markdown_summary(s, "d", True, {})
+    assert "| Sparse LiDAR (`sparse`) | 1.00 ± 0.00 | 74.00 ± 4.00 | 3.00 ± 0.00 |" in md
+
+
+class _Delta:
+    def __init__(self, mod, lo, hi):
+        self.delta = np.array([0.0, mod, 0.0])
+        self.ci = np.array([[0.0, 0.0], [lo, hi], [0.0, 0.0]])
+
+
+def test_paper_claims_verdicts_by_hand():
+    deltas = {"dense_pp": {"Pedestrian": _Delta(5.0, 1.0, 9.0), "Cyclist": _Delta(-4.0, -8.0, -1.0)},
+              "dense": {"Car": _Delta(0.5, -2.0, 2.5), "Pedestrian": _Delta(-1.0, -4.0, 2.0),
+                        "Cyclist": _Delta(-9.0, -12.0, -5.0)}}
+    pp = {"Car": _Delta(1.0, -1.0, 3.0)}
+    claims = paper_claims(deltas, pp)
+    got = {(c["input"], c["reference"], c["class"]): c["verdict"] for c in claims}
+    assert got == {("dense_pp", "sparse", "Pedestrian"): "holds", ("dense_pp", "sparse", "Cyclist"): "refuted",
+                   ("dense", "sparse", "Car"): "holds", ("dense", "sparse", "Pedestrian"): "inconclusive",
+                   ("dense", "sparse", "Cyclist"): "refuted", ("dense_pp", "dense", "Car"): "inconclusive"}
+    assert all(c["difficulty"] == "moderate" for c in claims) and claims[0]["ci"] == [1.0, 9.0]
+    s = DetectionSummary("d", "val", 3, {"sparse": _block(1.0)}, {"sparse": 1}, claims=claims,
+                         valid_gt={"Car": [3, 12, 14], "Pedestrian": [1, 4, 4], "Cyclist": [0, 0, 0]})
+    md = markdown_summary(s, "d", True, {})
+    assert "- **refuted**: DenseLiDAR with PP beats sparse LiDAR for Cyclist" in md
+    # fewer than 10 valid moderate objects: the markdown says the AP is degenerate, for those classes only
+    assert "Degenerate AP" in md and "Pedestrian (4), Cyclist (0)" in md and "Car (12)" not in md
+
+
+def test_world_spread_by_hand():
+    from pipeline.runs.detection_report import markdown_worlds, world_spread
+
+    def world(car_mod, d2_mod):
+        s = DetectionSummary("w", "val", 3, {"sparse": _block(car_mod)}, {"sparse": 1},
+                             detector_2d={"Car": (1.0, d2_mod, 1.0), "Pedestrian": (1.0, 2.0, 3.0),
+                                          "Cyclist": NONE3})
+        return s.to_json()
+
+    spread = world_spread({"train": world(90.0, 95.0), "a": world(60.0, 70.0), "b": world(70.0, 80.0)},
+                          unseen=["a", "b"])
+    car = spread["inputs"]["sparse"]["Car"]
+    assert car["per_world"] == {"train": 90.0, "a": 60.0, "b": 70.0}
+    assert car["mean_unseen"] == pytest.approx(65.0) and car["std_unseen"] == pytest.approx(np.sqrt(50.0))
+    assert spread["detector_2d"]["Car"]["mean_unseen"] == pytest.approx(75.0)
+    assert spread["inputs"]["sparse"]["Cyclist"]["mean_unseen"] is None  # no valid ground truth
+    md = markdown_worlds(spread, "val")
+    assert "| `sparse` | Car | 90.00 | 60.00 | 70.00 | 65.00 ± 7.07 |" in md and "train (train world)" in md
+    with pytest.raises(ValueError, match="no summary"):
+        world_spread({"a": world(1.0, 1.0)}, unseen=["c"])

@@ -20,6 +20,7 @@ from pipeline.kitti.files import read_depth_png, read_labels, read_png_info, rea
 from pipeline.kitti.geometry import project_velo, sparse_depth_from_scan
 
 TINY = ["--set", "detection.width=0.125", "--set", "detection.n_points=64", "--set", "detection.m_points=32",
+        "--set", "detection.seeds=[0]", "--set", "detection.holdout_frames=0", "--set", "detection.patience=0",
         "--set", "detection.epochs=1", "--set", "detection.batch_size=4", "--set", "detection.device=cpu",
         "--set", "completion.device=cpu"]
 VAL_IDS = ["000001", "000002", "000004", "000005"]
@@ -68,7 +69,7 @@ def test_train_and_run_detection_end_to_end(tree, zero_residual, tmp_path, capsy
     args = ["--data", str(tree), "--out", str(out), *TINY, "--set", f"completion.weights={zero_residual}"]
     for name in ("sparse", "dense_pp"):
         assert main(["train", "detection", "--input", name, *args]) == 0
-        assert (out / "detection" / "weights" / f"{name}.pt").is_file()
+        assert (out / "detection" / "weights" / name / "seed0.pt").is_file()
     # the training frustums: 2 train frames (000000, 000003), one box each, 5 jittered copies per box
     train_fs = read_shard(out / "detection" / "frustums" / "train" / "sparse" / "train_sparse.npz")
     assert train_fs.has_labels and set(train_fs.frame_ids.tolist()) <= {0, 3} and 6 <= len(train_fs) <= 10
@@ -79,15 +80,27 @@ def test_train_and_run_detection_end_to_end(tree, zero_residual, tmp_path, capsy
                  *args]) == 0
     run_dir = out / "detection" / "val"
     summary = json.loads((run_dir / "summary.json").read_text())
-    assert list(summary) == ["data", "split", "recall_points", "inputs", "frames", "frustums"]
+    assert list(summary) == ["data", "split", "recall_points", "inputs", "seeds", "frames", "frustums", "cross",
+                             "deltas", "claims", "fill", "objects", "detector_2d", "valid_gt", "bootstrap"]
     assert summary["split"] == "val" and summary["recall_points"] == 40 and summary["frames"] == 4
+    assert summary["seeds"] == 1 and summary["bootstrap"]["resamples"] == 1000
+    # the protocol's parts: the cross matrix's diagonal is the inputs' own AP, a delta and its interval per class,
+    # the two dense_pp-vs-sparse claims, the fill of the depth input, the per-object view
+    for name in ("sparse", "dense_pp"):
+        assert summary["cross"][name][name] == summary["inputs"][name]
+    d = summary["deltas"]["dense_pp"]["Pedestrian"]
+    assert len(d["delta"]) == 3 and all(lo <= v <= hi for v, (lo, hi) in zip(d["delta"], d["ci95"]))
+    assert [(c["input"], c["class"]) for c in summary["claims"]] == [("dense_pp", "Pedestrian"), ("dense_pp", "Cyclist")]
+    assert {c["verdict"] for c in summary["claims"]} <= {"holds", "refuted", "inconclusive"}
+    assert summary["fill"]["sparse"]["Car"]["received_share"] == 0.0  # the scan alone has no depth-map points
+    assert summary["valid_gt"]["Car"] == [0, 2, 2] and summary["objects"]["sparse"]["Pedestrian"]["objects"] >= 1
     assert list(summary["inputs"]) == ["sparse", "dense_pp"]
     # frustums from the real detection file, counted here independently of the frustum code
     assert summary["frustums"]["sparse"] == expected_sparse_frustums(tree)
     # sparse_fill never has fewer candidate points than the scan alone, so it keeps at least as many boxes
     assert summary["frustums"]["dense_pp"] >= summary["frustums"]["sparse"]
     for name in ("sparse", "dense_pp"):
-        data = run_dir / name / "data"
+        data = run_dir / name / "seed0" / "data"
         assert sorted(p.stem for p in data.glob("*.txt")) == VAL_IDS  # empty files for frames without boxes
         lines = [ln for fid in VAL_IDS for ln in (data / f"{fid}.txt").read_text().splitlines()]
         assert len(lines) == summary["frustums"][name] and all(len(ln.split()) == 16 for ln in lines)
@@ -119,12 +132,12 @@ def test_train_and_run_detection_end_to_end(tree, zero_residual, tmp_path, capsy
     assert "KITTI-layout data at" in md and "SYNTHETIC" not in md
     assert (run_dir / "figures" / "bev_000001_sparse.png").is_file()
     # a rerun reuses the frustum stages and rewrites identical results
-    before = (run_dir / "sparse" / "data" / "000004.txt").read_text()
+    before = (run_dir / "sparse" / "seed0" / "data" / "000004.txt").read_text()
     shard = out / "detection" / "frustums" / "val" / "sparse" / "val_sparse.npz"
     stamp = shard.stat().st_mtime_ns
     assert main(["run", "detection", "--inputs", "sparse", "--weights", str(weights), *args]) == 0
     assert shard.stat().st_mtime_ns == stamp
-    assert (run_dir / "sparse" / "data" / "000004.txt").read_text() == before
+    assert (run_dir / "sparse" / "seed0" / "data" / "000004.txt").read_text() == before
 
 
 def test_detection_file_naming_a_missing_frame(tree, tmp_path, capsys):

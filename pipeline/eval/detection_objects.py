@@ -1,0 +1,70 @@
+"""How good the boxes are, object by object: each ground-truth box and its best prediction.
+
+AP needs enough objects to mean anything (KITTI's R40 AP of a class with one or two valid boxes in the split
+can only take a few values); the per-object view does not. For every ground-truth box of a class (any
+difficulty, DontCare excluded) the prediction of the same class in its frame with the largest 3D IoU is its
+match; when no prediction overlaps it, the prediction whose centre is nearest. Reported per class: the
+number of boxes, the share that has a prediction of its class in the frame, and the medians of the match's
+3D IoU and of its centre error (Euclidean distance of the box centres in the rectified camera frame [m]).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+
+from pipeline.eval.detection import iou_3d, labels_to_boxes3d
+from pipeline.kitti.files import Labels
+
+
+@dataclass(frozen=True)
+class ObjectMatches:
+    """Per ground-truth box of a class: best 3D IoU (0 without a prediction) and centre error [m] (NaN without)."""
+
+    best_iou: np.ndarray
+    centre_error_m: np.ndarray
+
+    def summary(self) -> dict[str, Optional[float]]:
+        """``{"objects", "matched_share", "median_best_iou_3d", "median_centre_error_m"}`` (None without objects)."""
+        n = int(self.best_iou.size)
+        has = np.isfinite(self.centre_error_m)
+        return {"objects": n,
+                "matched_share": float(has.mean()) if n else None,
+                "median_best_iou_3d": float(np.median(self.best_iou)) if n else None,
+                "median_centre_error_m": float(np.median(self.centre_error_m[has])) if has.any() else None}
+
+
+def box_centres(boxes3d: np.ndarray) -> np.ndarray:
+    """(N, 3) geometric centres of (N, 7) ``x, y, z, h, w, l, ry`` boxes (KITTI's location is the bottom centre)."""
+    c = np.asarray(boxes3d, np.float64)[:, :3].copy()
+    c[:, 1] -= np.asarray(boxes3d, np.float64)[:, 3] / 2
+    return c
+
+
+def match_objects(gt_frames: Sequence[Labels], det_frames: Sequence[Labels], cls: str) -> ObjectMatches:
+    """Best prediction of every ground-truth box of class ``cls`` (see the module docstring)."""
+    if len(gt_frames) != len(det_frames):
+        raise ValueError(f"{len(gt_frames)} ground-truth frames but {len(det_frames)} detection frames")
+    ious, errs = [], []
+    for gt, det in zip(gt_frames, det_frames):
+        g = gt.select(gt.type == cls)
+        if len(g) == 0:
+            continue
+        gb = labels_to_boxes3d(g)
+        d = det.select(det.type == cls) if len(det) else det
+        if len(d) == 0:
+            ious.append(np.zeros(len(g)))
+            errs.append(np.full(len(g), np.nan))
+            continue
+        db = labels_to_boxes3d(d)
+        iou = iou_3d(gb, db)
+        dist = np.linalg.norm(box_centres(gb)[:, None, :] - box_centres(db)[None, :, :], axis=2)
+        best = np.where(iou.max(axis=1) > 0, iou.argmax(axis=1), dist.argmin(axis=1))
+        rows = np.arange(len(g))
+        ious.append(iou[rows, best])
+        errs.append(dist[rows, best])
+    if not ious:
+        return ObjectMatches(np.zeros(0), np.zeros(0))
+    return ObjectMatches(np.concatenate(ious), np.concatenate(errs))

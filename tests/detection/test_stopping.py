@@ -1,0 +1,55 @@
+"""The plateau rule on synthetic held-out loss curves with known stopping epochs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from detection.stopping import plateau_decision
+
+
+def _first_stop(curve, **kw):
+    """(epochs trained, decision) when the rule is applied after every epoch, as the trainer does."""
+    for n in range(1, len(curve) + 1):
+        d = plateau_decision(curve[:n], **kw)
+        if d.stop:
+            return n, d
+    return len(curve), plateau_decision(curve, **kw)
+
+
+def test_stops_patience_epochs_after_the_last_real_improvement():
+    # decays to a floor at epoch 9 (loss 1.0), then flat with small noise (< 1 %): the last improvement by more
+    # than 1 % is epoch 9, so with patience 3 training stops after epoch 12 (13 epochs) and keeps the lowest
+    curve = [10.0 * 0.8 ** e for e in range(9)] + [1.0, 0.998, 1.004, 0.995, 1.002, 0.999, 0.997]
+    assert curve[8] > 1.0 * 1.01  # epoch 8 is still above the floor by more than 1 %
+    n, d = _first_stop(curve, patience=3, min_delta=0.01, max_epochs=40)
+    assert n == 13 and d.stop and "no improvement" in d.reason
+    assert d.best_epoch == 12  # 0.995: the lowest loss seen, though below the floor by less than 1 %
+
+
+def test_a_falling_curve_runs_to_the_cap():
+    curve = list(5.0 / (1 + np.arange(30)))  # keeps improving by more than 1 % every epoch
+    n, d = _first_stop(curve, patience=3, min_delta=0.01, max_epochs=20)
+    assert n == 20 and d.best_epoch == 19 and "cap" in d.reason
+
+
+def test_patience_zero_trains_to_the_cap_and_min_epochs_is_respected():
+    flat = [1.0] * 12
+    assert _first_stop(flat, patience=0, min_delta=0.0, max_epochs=10)[0] == 10
+    n, d = _first_stop(flat, patience=2, min_delta=0.0, max_epochs=10, min_epochs=6)
+    assert n == 6 and d.best_epoch == 0
+
+
+def test_non_finite_losses_never_improve():
+    n, d = _first_stop([2.0, math.nan, math.inf, 2.5, 1.0], patience=3, min_delta=0.0, max_epochs=10)
+    assert n == 4 and d.best_epoch == 0
+    assert plateau_decision([], 2, 0.0, 5).best_epoch is None
+
+
+def test_bad_rules_rejected():
+    with pytest.raises(ValueError):
+        plateau_decision([1.0], patience=-1, min_delta=0.0, max_epochs=5)
+    with pytest.raises(ValueError):
+        plateau_decision([1.0], patience=1, min_delta=1.0, max_epochs=5)

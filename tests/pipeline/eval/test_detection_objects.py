@@ -1,0 +1,45 @@
+"""Per-object box quality: hand-placed boxes with known IoU and centre error."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.eval.detection_objects import box_centres, match_objects
+from pipeline.kitti.files import Labels
+
+
+def _labels(types, locs, dims, score=None) -> Labels:
+    n = len(types)
+    return Labels(type=np.array(types, "<U16"), truncated=np.zeros(n), occluded=np.zeros(n, np.int64),
+                  alpha=np.zeros(n), bbox=np.tile([100.0, 100, 200, 200], (n, 1)), dimensions=np.array(dims, float),
+                  location=np.array(locs, float), rotation_y=np.zeros(n),
+                  score=None if score is None else np.array(score, float))
+
+
+def test_best_match_iou_and_centre_error_by_hand():
+    # GT car 2 x 2 x 4 (h, w, l) at z 20; the prediction is the same box moved 1 m along x (ry 0: x is the length
+    # axis): intersection 3 x 2 x 2 of 4 x 2 x 2 -> IoU 12 / (16 + 16 - 12) = 0.6, centre error 1 m
+    gt = _labels(["Car", "Pedestrian"], [[0, 1.5, 20], [5, 1.5, 10]], [[2, 2, 4], [1.8, 0.6, 0.8]])
+    det = _labels(["Car", "Car"], [[1, 1.5, 20], [30, 1.5, 40]], [[2, 2, 4], [2, 2, 4]], score=[0.9, 0.8])
+    m = match_objects([gt], [det], "Car")
+    assert m.best_iou == pytest.approx([0.6]) and m.centre_error_m == pytest.approx([1.0])
+    # no pedestrian prediction: unmatched, IoU 0
+    p = match_objects([gt], [det], "Pedestrian")
+    assert p.best_iou.tolist() == [0.0] and np.isnan(p.centre_error_m[0])
+    assert p.summary() == {"objects": 1, "matched_share": 0.0, "median_best_iou_3d": 0.0,
+                           "median_centre_error_m": None}
+
+
+def test_no_overlap_takes_the_nearest_centre_and_medians_pool_frames():
+    gt = [_labels(["Pedestrian"], [[0, 1.7, 10]], [[1.7, 0.6, 0.8]]),
+          _labels(["Pedestrian"], [[0, 1.7, 10]], [[1.7, 0.6, 0.8]])]
+    det = [_labels(["Pedestrian", "Pedestrian"], [[3, 1.7, 10], [0, 1.7, 14]], [[1.7, 0.6, 0.8]] * 2, [0.5, 0.9]),
+           _labels(["Pedestrian"], [[0, 1.7, 10.2]], [[1.7, 0.6, 0.8]], [0.7])]
+    m = match_objects(gt, det, "Pedestrian")
+    assert m.centre_error_m == pytest.approx([3.0, 0.2])  # frame 0: no overlap, the nearer centre (3 m, not 4 m)
+    # frame 1: 0.2 m along z, where the box is w = 0.6 wide (ry 0): overlap 0.4 / 0.6 -> IoU (2/3) / (4/3) = 0.5
+    assert m.best_iou[0] == 0.0 and m.best_iou[1] == pytest.approx(0.5)
+    s = m.summary()
+    assert s["objects"] == 2 and s["matched_share"] == 1.0 and s["median_centre_error_m"] == pytest.approx(1.6)
+    assert box_centres(np.array([[0, 1.7, 10, 1.7, 0.6, 0.8, 0]]))[0] == pytest.approx([0, 0.85, 10])
