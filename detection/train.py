@@ -1,4 +1,12 @@
-"""Training F-PointNet v1 on in-memory frustum sets: augmentation, Adam with step decay, checkpoints, DDP.
+"""Training F-PointNet v1 on in-memory frustum sets: augmentation, class-balanced epochs, Adam with step decay,
+a held-out stopping rule, checkpoints, DDP.
+
+Data: the frustums are tensors in memory; each step cuts its batch from them and augments it as a whole (no
+loader processes, no per-sample collation). An epoch is :func:`detection.sampling.epoch_order` (``class_balance``
+p: a class of n frustums drawn with weight n^-p; 0 = every frustum once). With a held-out set (frustums of
+train-split frames kept out of training), every epoch records its class-balanced held-out loss, training stops
+on a plateau of it (:mod:`detection.stopping`; ``epochs`` is the cap) and the best epoch's weights are kept
+(``best.pt``).
 
 Augmentation (per sample, per epoch; F-PointNet's two): *flip* with probability 0.5 mirrors the frustum frame in x
 (points and box centre x -> -x, heading -> pi - heading); *shift* moves points and centre along the frustum axis by

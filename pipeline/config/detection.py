@@ -67,6 +67,10 @@ class DetectionConfig:
     # resamples of the paired bootstrap over val frames behind run detection's deltas and claims
     bootstrap_resamples: int = field(default=1000, metadata={"min": 100})
     weights_dir: Optional[str] = None
+    # the N study: detectors of sparse / dense_pp at another N (default folder: the shipped
+    # pipeline/weights/detection_n1024), evaluated beside the main ones when present
+    n_study: bool = True
+    n_study_weights: Optional[str] = None
     figure_frames: int = field(default=3, metadata={"min": 0, "max": 50})
     figure_min_score: float = field(default=0.1, metadata={"min": 0, "max": 1})
 

@@ -65,6 +65,7 @@ log = logging.getLogger("pipeline")
 
 WEIGHTS_ROOT = Path(__file__).resolve().parents[1] / "weights"
 DEFAULT_WEIGHTS_DIR = WEIGHTS_ROOT / "detection"
+DEFAULT_N_STUDY_DIR = WEIGHTS_ROOT / "detection_n1024"
 
 
 # ----------------------------------------------------------------------------------------- CLI
@@ -232,6 +233,13 @@ def frustum_frame(job: FrustumJob, item: tuple[ObjectFrame, object]):
                               min_height=job.min_height, min_points=job.min_points, rng=rng)
 
 
+def frustum_dir(out: Path, split: str, name: str, n_points: int, dc: DetectionConfig) -> Path:
+    """Folder of the frustum stage: ``<out>/detection/frustums/<split>/<input>`` at the configured N, with an
+    ``_n<N>`` suffix at another N (the N study), so that two sizes never evict each other's cache."""
+    leaf = name if n_points == dc.n_points else f"{name}_n{n_points}"
+    return out / "detection" / "frustums" / split / leaf
+
+
 def frustum_stage(split: str, name: str, frames: Sequence[ObjectFrame], cfg: ExperimentConfig, out: Path,
                   data_root: Path, *, n_points: int, detections=None, detections_path: Optional[Path] = None,
                   workers: int = 1, export_pickle: bool = False):
@@ -247,7 +255,7 @@ def frustum_stage(split: str, name: str, frames: Sequence[ObjectFrame], cfg: Exp
     dc = cfg.detection
     source, policy = input_source(name, dc)
     labelled = detections is None
-    stage_dir = out / "detection" / "frustums" / split / name
+    stage_dir = frustum_dir(out, split, name, int(n_points), dc)
     depth_dir = None if source == "sparse" else map_folder(out / "detection" / "depth", source)
     job = FrustumJob(source, policy, int(n_points), None if depth_dir is None else str(depth_dir), labelled,
                      dc.jitter, dc.augment_per_box, dc.min_box_height_px, dc.min_points, dc.seed,
@@ -357,13 +365,13 @@ def train_input(name: str, cfg: ExperimentConfig, src: DataSource, out: Path, *,
     fs, holdout = fs_all.select(~is_held), fs_all.select(is_held)
     if len(fs) < 2:
         raise DataError(f"only {len(fs)} training frustums for input {name!r}: too few to train",
-                        out / "detection" / "frustums" / "train" / name)
+                        frustum_dir(out, "train", name, dc.n_points, dc))
     tcfg = train_config(dc, seed)
     stem = detector_name(seed)
     train_dir = out / "detection" / "train" / name / stem
     weights = out / "detection" / "weights" / name / f"{stem}.pt"
     stage = Stage(f"train-detection-{name}-{stem}", train_dir, dc, TRAIN_KEYS,
-                  inputs=[shard_path(out / "detection" / "frustums" / "train" / name, "train", source, policy)],
+                  inputs=[shard_path(frustum_dir(out, "train", name, dc.n_points, dc), "train", source, policy)],
                   extra={"input": name, "source": source, "policy": policy, "weights": str(weights),
                          "train_seed": seed})
     extra = {"input": name, "source": source, "policy": policy, "data": src.label, "frustums": len(fs),
@@ -643,13 +651,42 @@ def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: s
     fill = {n: frustums(n, detectors[n][0].model.n_points).depth_fill() for n in inputs}
     objects = {n: {c: _mean_objects([match_objects(gts, df, c).summary() for df in own[n]]) for c in CLASSES}
                for n in inputs}
+    n_study = None
+    study_dir = Path(dc.n_study_weights) if dc.n_study_weights else DEFAULT_N_STUDY_DIR
+    study = [n for n in ("sparse", "dense_pp") if n in inputs and ((study_dir / n).is_dir()
+                                                                  or (study_dir / f"{n}.pt").is_file())]
+    if dc.n_study and study:
+        n_study = {"weights": str(study_dir), "inputs": {}, "deltas": {}, "fill": {}}
+        for name in study:
+            other = load_detectors(name, study_dir, dc, dc.device)
+            n_big = other[0].model.n_points
+            if n_big == detectors[name][0].model.n_points:
+                log.info("N study skipped for %s: its detectors in %s have this run's N (%d)", name, study_dir, n_big)
+                continue
+            fs = frustums(name, n_big)
+            frames_by_seed = []
+            for d in other:
+                if d.model.n_points != n_big:
+                    raise DataError(f"the N-study detectors of {name!r} differ in N", d.path)
+                per_frame = labels_by_frame(predict(d.model, fs, batch_size=dc.infer_batch_size,
+                                                    device=next(d.model.parameters()).device, classes=CLASSES,
+                                                    seed=dc.seed), ids_int)
+                frames_by_seed.append([per_frame[i] for i in ids_int])
+            big = SeededAP(tuple(ap_block(evaluate_detection(gts, df, CLASSES)) for df in frames_by_seed))
+            n_small = detectors[name][0].model.n_points
+            n_study["inputs"][name] = {str(n_small): seeded[name].to_json(), str(n_big): big.to_json()}
+            big_stats = [frame_ap_statistics(gts, df, CLASSES, "3d") for df in frames_by_seed]
+            delta = paired_bootstrap(big_stats, stats[name], n_resamples=dc.bootstrap_resamples, seed=dc.seed,
+                                     resample_seeds=True)
+            n_study["deltas"][name] = {"n_points": [n_small, n_big], **{c: b.to_json() for c, b in delta.items()}}
+            n_study["fill"][name] = {str(n_small): fill[name], str(n_big): fs.depth_fill()}
     d2 = evaluate_detection(gts, detections_as_labels(dets, ids_int), CLASSES)
     detector_2d = {c: ap_block(d2)[c].ap_2d for c in CLASSES}
     summary = DetectionSummary(
         src.label, split, len(frames), seeded, {n: len(frustums(n, detectors[n][0].model.n_points)) for n in inputs},
         cross=cross_seeded, deltas={n: {c: b.to_json() for c, b in v.items()} for n, v in delta_objs.items()},
         claims=claims, fill=fill, objects=objects, detector_2d=detector_2d, valid_gt=valid_gt,
-        bootstrap=boot if delta_objs else None)
+        bootstrap=boot if delta_objs else None, n_study=n_study)
     write_text_atomic(run_dir / "summary.json", json.dumps(summary.to_json(), indent=2) + "\n")
     write_text_atomic(run_dir / "summary.md", markdown_summary(summary, src.label, src.is_synthetic, notes))
     results_by_input = {n: dict(zip(ids_int, own[n][0])) for n in inputs}

@@ -161,6 +161,7 @@ class DetectionSummary:
     detector_2d: Optional[Mapping[str, Triple]] = None
     valid_gt: Mapping[str, Sequence[int]] = field(default_factory=dict)
     bootstrap: Optional[Mapping[str, Any]] = None
+    n_study: Optional[Mapping[str, Any]] = None
 
     def __post_init__(self) -> None:
         if list(self.inputs) != list(self.frustums):
@@ -196,6 +197,8 @@ class DetectionSummary:
             out["valid_gt"] = {c: [int(x) for x in v] for c, v in self.valid_gt.items()}
         if self.bootstrap is not None:
             out["bootstrap"] = dict(self.bootstrap)
+        if self.n_study is not None:
+            out["n_study"] = dict(self.n_study)
         return out
 
 
@@ -366,6 +369,26 @@ def _protocol_sections(summary: DetectionSummary) -> list[str]:
         lines.append("")
         lines.append("holds: the interval lies on the claim's side; refuted: on the other side; inconclusive: it "
                      "straddles the bound.")
+    if summary.n_study:
+        rows = []
+        for name, per_n in summary.n_study["inputs"].items():
+            (n_a, a), (n_b, b) = per_n.items()
+            d = summary.n_study["deltas"][name]
+            fill = summary.n_study["fill"][name]
+            for c in CLASSES:
+                delta = d[c]
+                rows.append([f"`{name}`", c, _pm(a[c]["3d"][mod], a[c]["3d_std"][mod], 2),
+                             _pm(b[c]["3d"][mod], b[c]["3d_std"][mod], 2),
+                             "n/a" if delta["delta"][mod] is None else
+                             f"{delta['delta'][mod]:+.2f} [{delta['ci95'][mod][0]:+.2f}, {delta['ci95'][mod][1]:+.2f}]",
+                             _pct(fill[n_a].get(c, {}).get("received_share")),
+                             _pct(fill[n_b].get(c, {}).get("received_share"))])
+        lines += ["", "## N study: moderate AP_3D at N = " + " vs N = ".join(next(iter(
+            summary.n_study["inputs"].values())).keys()) + " frustum points", "",
+            "Detectors trained and evaluated at the paper's N = 1024 (M = 512) beside the default's; the interval "
+            "is the paired bootstrap of the difference (larger N minus default).", "",
+            markdown_table(["input", "class", "default N", "N = 1024", "difference [95 %]",
+                            "frustums with depth-map points (default N)", "(N = 1024)"], rows)]
     if summary.fill:
         rows = [[f"`{n}`", c, str(v["frustums"]), _pct(v["received_share"]), _pct(v["mean_point_share"])]
                 for n, per in summary.fill.items() for c, v in per.items()]

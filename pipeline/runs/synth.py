@@ -7,13 +7,15 @@ from pathlib import Path
 
 
 def register(groups) -> None:
+    from pipeline.synth.presets import PRESETS
+
     p = groups["data"].add_parser(
         "synth", help="render the synthetic world into KITTI layouts (object, depth completion, odometry)",
         description="Ray-cast a procedural street world (open3d RaycastingScene, CPU) into the files KITTI ships: "
         "object/ (with SIMULATED 2D detections), depth_completion/ (sparse, semi-dense and dense depth) and "
         "odometry/. The run writes into OUT.partial and renames it to OUT when complete; a killed run resumes.")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
-    p.add_argument("--preset", default="default", choices=["tiny", "default", "large"],
+    p.add_argument("--preset", default="default", choices=list(PRESETS),
                    help="how much to render (default: %(default)s)")
     p.add_argument("--seed", type=int, default=0, help="world seed; one seed gives identical files (default 0)")
     p.add_argument("--trajectory", type=Path, default=None, metavar="FILE",

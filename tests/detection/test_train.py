@@ -223,3 +223,11 @@ def test_holdout_stops_on_a_plateau_and_keeps_the_best_epoch(tmp_path, rng):
     assert r2.epochs_run == 0 and r2.best_epoch == r.best_epoch
     for k, v in r2.model.state_dict().items():
         torch.testing.assert_close(v, best["model"][k])
+
+
+def test_the_same_command_trains_the_same_detector(tmp_path, rng):
+    fs = _labelled_set(rng, f=24)
+    cfg = _tiny(epochs=2, class_balance=0.5)
+    a, b = train(fs, cfg).model.state_dict(), train(fs, cfg).model.state_dict()
+    c = train(fs, _tiny(epochs=2, class_balance=0.5, seed=1)).model.state_dict()
+    assert not _differs(a, b) and _differs(a, c)

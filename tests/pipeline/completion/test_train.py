@@ -218,3 +218,15 @@ def test_holdout_drive_gives_the_learning_curve(depth_tree, tmp_path):
 
     with pytest.raises(DataError, match="leaves nothing to train on"):
         split_holdout(frames, 2)
+
+
+def test_the_same_command_trains_the_same_weights(depth_tree, tmp_path):
+    """Rerunning a training reproduces it: same seed, frames and settings give identical weights on the CPU."""
+    torch.set_num_threads(1)
+    frames = DepthCompletionLayout(depth_tree).frames("train")
+    cfg = tiny_cfg(crops_per_frame=2, input_cache_gib=1.0)
+    a = load_checkpoint(train_completion(frames, cfg, tmp_path / "a", seed=5).weights)["model"]
+    b = load_checkpoint(train_completion(frames, cfg, tmp_path / "b", seed=5).weights)["model"]
+    c = load_checkpoint(train_completion(frames, cfg, tmp_path / "c", seed=6).weights)["model"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert not all(torch.equal(a[k], c[k]) for k in a)

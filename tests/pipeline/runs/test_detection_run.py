@@ -166,7 +166,48 @@ def test_weights_missing_a_class_or_an_input(tree, tmp_path, capsys):
     assert not (tmp_path / "o" / "detection" / "val" / "summary.json").exists()
 
 
-def _tiny_checkpoint(path, classes=("Car", "Pedestrian", "Cyclist")):
-    model = FPointNetV1(width=0.125, n_points=64, n_object_points=32, n_classes=len(classes))
-    save_checkpoint(path, model, None, 0, TrainConfig(width=0.125, n_points=64, n_object_points=32,
-                                                      classes=tuple(classes)), [])
+def _tiny_checkpoint(path, classes=("Car", "Pedestrian", "Cyclist"), n_points=64, seed=0):
+    torch.manual_seed(seed)
+    model = FPointNetV1(width=0.125, n_points=n_points, n_object_points=32, n_classes=len(classes))
+    save_checkpoint(path, model, None, 0, TrainConfig(width=0.125, n_points=n_points, n_object_points=32,
+                                                      classes=tuple(classes), seed=seed), [])
+
+
+def test_seeds_and_the_n_study_in_the_summary(tree, tmp_path):
+    weights, study = tmp_path / "w", tmp_path / "n96"
+    for k in (0, 1):
+        _tiny_checkpoint(weights / "sparse" / f"seed{k}.pt", seed=k)
+        _tiny_checkpoint(study / "sparse" / f"seed{k}.pt", n_points=96, seed=10 + k)
+    out = tmp_path / "o"
+    assert main(["run", "detection", "--inputs", "sparse", "--data", str(tree), "--out", str(out), "--weights",
+                 str(weights), *TINY, "--set", "detection.seeds=[0,1]", "--set",
+                 f"detection.n_study_weights={study}"]) == 0
+    s = json.loads((out / "detection" / "val" / "summary.json").read_text())
+    assert s["seeds"] == 2
+    for k in (0, 1):  # one result folder per detector
+        assert sorted(p.stem for p in (out / "detection" / "val" / "sparse" / f"seed{k}" / "data").glob("*.txt")) == VAL_IDS
+    # the N study: the N = 96 detectors on their own N = 96 frustums (a cache beside the N = 64 one)
+    assert list(s["n_study"]["inputs"]["sparse"]) == ["64", "96"]
+    assert s["n_study"]["deltas"]["sparse"]["n_points"] == [64, 96]
+    assert (out / "detection" / "frustums" / "val" / "sparse_n96" / "val_sparse.npz").is_file()
+    assert (out / "detection" / "frustums" / "val" / "sparse" / "val_sparse.npz").is_file()
+    md = (out / "detection" / "val" / "summary.md").read_text()
+    assert "## N study" in md and "Detectors per input (training seeds): 2" in md
+    # a seed the folder lacks: one line naming the file
+    with pytest.raises(Exception) as e:
+        from pipeline.config.detection import DetectionConfig
+        from pipeline.runs.detection import detector_files
+
+        detector_files("sparse", weights, DetectionConfig(seeds=(0, 1, 2)))
+    assert "seed2.pt" in str(getattr(e.value, "path", "")) and "--seed 2" in str(e.value)
+
+
+def test_worlds_needs_the_embedded_default_and_world_seeds(tree, tmp_path, capsys):
+    common = ["run", "detection", "--out", str(tmp_path / "o"), *TINY]
+    assert main([*common, "--data", str(tree), "--worlds", "1,2"]) == 2
+    err = error_lines(capsys)
+    assert len(err) == 1 and "--worlds" in err[0] and "without --data" in err[0]
+    for bad in ("1,x", "1,1", "-3"):
+        assert main([*common, "--worlds", bad]) == 2
+        err = error_lines(capsys)
+        assert len(err) == 1 and "--worlds must list" in err[0]
