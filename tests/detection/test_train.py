@@ -14,8 +14,8 @@ from detection.frustum import FrustumSet
 from detection.train import (
     FrustumDataset,
     TrainConfig,
-    load_model,
     epoch_batches,
+    load_model,
     read_checkpoint,
     save_checkpoint,
     train,
