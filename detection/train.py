@@ -1,6 +1,10 @@
 """Training F-PointNet v1 on in-memory frustum sets: augmentation, class-balanced epochs, Adam with step decay,
 a held-out stopping rule, checkpoints, DDP.
 
+Batch norm: after every epoch the running statistics are recomputed over ``bn_recompute`` training frustums
+(unaugmented, a fixed subset; :func:`pipeline.torchutil.recompute_bn_statistics`), so that the eval-mode network
+of every checkpoint (held-out loss, exported weights) matches its weights.
+
 Data: the frustums are tensors in memory; each step cuts its batch from them and augments it as a whole (no
 loader processes, no per-sample collation). An epoch is :func:`detection.sampling.epoch_order` (``class_balance``
 p: a class of n frustums drawn with weight n^-p; 0 = every frustum once). With a held-out set (frustums of
@@ -28,6 +32,7 @@ over ranks, and rank 0 writes the checkpoints.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import logging
 import os
@@ -76,6 +81,7 @@ class TrainConfig:
     device: str = "auto"
     classes: tuple[str, ...] = DETECT_CLASSES
     class_balance: float = 0.0
+    bn_recompute: int = 2048
     patience: int = 0
     min_delta: float = 0.0
     min_epochs: int = 1
@@ -92,7 +98,7 @@ class TrainConfig:
 # ``num_workers`` (kept for the config's sake: batches are cut from memory).
 TRAIN_KEYS = ("width", "n_points", "n_object_points", "batch_size", "lr", "lr_decay", "decay_every", "min_lr",
               "weight_decay", "flip", "shift", "shift_sigma", "shift_max", "dropout", "seed", "classes",
-              "class_balance")
+              "class_balance", "bn_recompute")
 
 
 def frustum_digest(frustums: FrustumSet) -> str:
@@ -336,6 +342,9 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
                 log(f"resumed from {ckpt} at epoch {start}")
         holdout = holdout_set is not None and len(holdout_set) > 0
         best_state = None
+        plain = FrustumDataset(train_set, cfg.classes, augment=False, cfg=cfg)
+        bn_rng = np.random.default_rng([cfg.seed, 271828])
+        bn_idx = np.sort(bn_rng.choice(len(plain), min(cfg.bn_recompute, len(plain)), replace=False))
         net = torch.nn.parallel.DistributedDataParallel(
             model, device_ids=[device.index] if device.type == "cuda" else None) if world > 1 else model
         mean_sizes = model.mean_sizes
@@ -360,6 +369,11 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
                 for k, v in terms.as_floats().items():
                     sums[k] = sums.get(k, 0.0) + v
                 n_batches += 1
+            if cfg.bn_recompute:  # precise BN: the eval-mode network matches these weights
+                torchutil.recompute_bn_statistics(
+                    model, (plain.batch(c) for c in batches(bn_idx, per_rank_samples(cfg, env), drop_last=True)),
+                    functools.partial(_forward_batch, model, device,
+                                      torch.Generator(device=device).manual_seed(cfg.seed)))
             rec = {k: torchutil.all_reduce_mean(v / max(1, n_batches), device) for k, v in sums.items()}
             rec.update(epoch=epoch, lr=cfg.lr_at(epoch), seconds=time.perf_counter() - t0, batches=n_batches,
                        frustums_per_s=n_batches * per_rank_samples(cfg, env) * world / max(time.perf_counter() - t0, 1e-9))
@@ -391,6 +405,10 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
     finally:
         if started_pg:
             torchutil.shutdown_distributed()
+
+
+def _forward_batch(model: FPointNetV1, device: torch.device, gen: torch.Generator, batch: dict):
+    return model(batch["points"].to(device), batch["one_hot"].to(device), generator=gen)
 
 
 def per_rank_samples(cfg: TrainConfig, env: torchutil.DistEnv) -> int:

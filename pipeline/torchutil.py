@@ -177,6 +177,45 @@ def unwrap(model: torch.nn.Module) -> torch.nn.Module:
     return model.module if isinstance(model, torch.nn.parallel.DistributedDataParallel) else model
 
 
+# ----------------------------------------------------------------------------------------- batch norm
+@torch.no_grad()
+def recompute_bn_statistics(model: torch.nn.Module, batches: Iterator[Any], forward: Callable[[Any], Any]) -> int:
+    """Replace every BatchNorm's running mean / variance by their average over ``batches`` ("precise BN").
+
+    During training the running statistics are an exponential average (momentum 0.1) over the last batches,
+    taken while the weights move; at a high learning rate they lag the weights, and the eval-mode network (BN
+    folded, as at inference) can score far worse than the same weights in train mode (measured on F-PointNet at
+    epoch 3: eval loss 84 against 39 with batch statistics, 35 after this). Here only the BatchNorm layers run
+    in train mode (dropout stays off), each batch enters with equal weight (cumulative average) and nothing
+    else changes: weights, optimiser state and the training trajectory are untouched. ``forward(batch)`` runs
+    the model on one batch. Returns the number of batches used (0: the statistics are left as they were).
+    """
+    bns = [m for m in model.modules() if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)]
+    was = {m: m.training for m in model.modules()}
+    saved = [(m.running_mean.clone(), m.running_var.clone(), m.num_batches_tracked.clone(), m.momentum)
+             for m in bns]
+    model.eval()
+    for m in bns:
+        m.reset_running_stats()
+        m.momentum = None  # cumulative moving average: every batch counts the same
+        m.train()
+    n = 0
+    try:
+        for batch in batches:
+            forward(batch)
+            n += 1
+    finally:
+        for m, (mean, var, count, momentum) in zip(bns, saved):
+            m.momentum = momentum
+            if n == 0:
+                m.running_mean.copy_(mean)
+                m.running_var.copy_(var)
+                m.num_batches_tracked.copy_(count)
+        for m, t in was.items():
+            m.train(t)
+    return n
+
+
 # ----------------------------------------------------------------------------------------- resume rule
 def training_hash(values: Mapping[str, Any]) -> str:
     """SHA-256 (64 hex digits) of the canonical JSON of a run's training settings (keys sorted, tuples as lists).

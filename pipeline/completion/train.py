@@ -1,7 +1,10 @@
 """Training of the DenseLiDAR unit (paper section III-C), single process or under ``torchrun`` with DDP.
 
-Per epoch every training frame gives one random crop (new crop and flip each epoch); Adam with the paper's
-schedule (``lr`` for ``lr_hold_epochs`` epochs, then halved every ``lr_step_epochs``). After every epoch the
+Per epoch every training frame gives ``crops_per_frame`` random crops (new crops and flips each epoch); Adam with
+the paper's schedule (``lr`` for ``lr_hold_epochs`` epochs, then halved every ``lr_step_epochs``). After every
+epoch the BN running statistics are recomputed over a fixed subset of that epoch's crops (precise BN,
+``bn_recompute_batches``) and, with ``holdout_drives``, the unit is scored on held-out train frames as at
+inference (the learning curve in ``loss.csv``; the pseudo depth's score on them in ``holdout_pseudo.json``). After every epoch the
 rank-0 process writes ``last.pt`` (model, optimiser, epoch) and appends to ``loss.csv``; at the end ``model.pt``
 holds the weights and the settings needed to rebuild the unit.
 
@@ -23,6 +26,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable, Optional, Sequence
 
+import numpy as np
 import torch
 from torch.utils.data import DataLoader, DistributedSampler
 
@@ -39,6 +43,7 @@ from pipeline.torchutil import (
     init_distributed,
     load_state_strict,
     per_rank_batch,
+    recompute_bn_statistics,
     resume_state,
     save_checkpoint,
     seed_everything,
@@ -196,6 +201,17 @@ def _trained_seconds(csv_path: Path) -> float:
     return float(sum(float(r.get("seconds") or 0.0) for r in rows))
 
 
+def _bn_batches(data: CompletionCrops, cfg: CompletionConfig, seed: int, batch: int, device: torch.device):
+    """``cfg.bn_recompute_batches`` batches of ``batch`` crops (a fixed subset of the samples, this epoch's windows)
+    on ``device``, channels-last, for :func:`pipeline.torchutil.recompute_bn_statistics`."""
+    n = min(cfg.bn_recompute_batches * batch, len(data))
+    idx = np.sort(np.random.default_rng([seed, 271828]).choice(len(data), n, replace=False))
+    for s in range(0, n - batch + 1, batch):
+        items = [data[int(i)] for i in idx[s : s + batch]]
+        yield {k: torch.stack([it[k] for it in items]).to(device).contiguous(memory_format=torch.channels_last)
+               for k in ("rgb", "sparse", "pseudo")}
+
+
 def train_completion(frames: Sequence[DepthFrame], cfg: CompletionConfig, out_dir: Path, *, seed: int = 0,
                      data_label: str = "", progress: Optional[Callable[[str], None]] = None) -> TrainResult:
     """Train one unit on ``frames`` with ``cfg``.
@@ -281,6 +297,9 @@ def train_completion(frames: Sequence[DepthFrame], cfg: CompletionConfig, out_di
             opt.step()
             sums += torch.tensor([float(t.detach()) for t in terms], dtype=torch.float64)
             n += 1
+        if cfg.bn_recompute_batches:  # precise BN over a fixed subset of this epoch's crops
+            recompute_bn_statistics(unwrap(model), _bn_batches(data, cfg, seed, rank_batch, device),
+                                    lambda b: unwrap(model)(b["rgb"], b["sparse"], b["pseudo"]))
         means = [all_reduce_mean(float(s) / max(n, 1), device) for s in sums]
         final = means[0]
         seconds = time.perf_counter() - t0

@@ -42,6 +42,9 @@ class CompletionConfig:
     # the last K drives of the train split are held out of training: the learning curve (RMSE / MAE on
     # `holdout_eval_frames` evenly spaced frames of them, every epoch) is measured there, never on val
     holdout_drives: int = field(default=0, metadata={"min": 0})
+    # after every epoch the BN running statistics are recomputed over this many batches of training crops
+    # (a fixed subset; 0 = keep the running averages), so that the checkpoint's eval-mode unit fits its weights
+    bn_recompute_batches: int = field(default=24, metadata={"min": 0})
     holdout_eval_frames: int = field(default=8, metadata={"min": 1})
     # prepared inputs (pseudo depth, rectified sparse, pseudo GT) are computed once and kept in memory when
     # the training set needs at most this much (else per crop, as before): same arrays, no pseudo depth per step
@@ -80,6 +83,7 @@ class CompletionConfig:
 #   input_cache_gib   -- whether prepared inputs are kept in memory (the same arrays either way)
 COMPLETION_TRAIN_KEYS = ("width", "rectification", "structural_loss", "residual", "rectify_threshold_m",
                          "loss_lambda", "crop_h", "crop_w", "top_crop", "batch_size", "lr", "lr_hold_epochs",
-                         "lr_step_epochs", "max_train_frames", "crops_per_frame", "holdout_drives")
+                         "lr_step_epochs", "max_train_frames", "crops_per_frame", "holdout_drives",
+                         "bn_recompute_batches")
 # What a finished training stage depends on: the training keys and the number of epochs asked for.
 COMPLETION_STAGE_KEYS = COMPLETION_TRAIN_KEYS + ("epochs",)

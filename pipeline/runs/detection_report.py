@@ -333,6 +333,14 @@ def _input_label(name: str) -> str:
     return f"{INPUT_LABELS[name]} (`{name}`)"
 
 
+def _d2_line(summary: DetectionSummary) -> list[str]:
+    """The 2D detections' own moderate AP_2D, to read beside a 3D table (empty without it)."""
+    if summary.detector_2d is None:
+        return []
+    vals = " / ".join(_cell(summary.detector_2d[c][1]) for c in CLASSES)
+    return ["", f"The 2D detections these frustums come from have a moderate AP_2D of {vals} (Car / Ped / Cyc)."]
+
+
 def _protocol_sections(summary: DetectionSummary) -> list[str]:
     lines: list[str] = []
     mod = 1
@@ -344,7 +352,7 @@ def _protocol_sections(summary: DetectionSummary) -> list[str]:
         lines += ["", "## Cross-evaluation: moderate AP_3D (R40, %) of each input's detectors on each input's "
                   "frustums", "", "A row is one input's detectors (mean ± std over seeds); the diagonal is the table "
                   "above. A detector that fails on the scan's own points (column `sparse`) is a failed training, "
-                  "not a property of the depth.", "", markdown_table(head, rows)]
+                  "not a property of the depth.", "", markdown_table(head, rows), *_d2_line(summary)]
     if summary.deltas:
         b = summary.bootstrap or {}
         rows = []
@@ -360,7 +368,7 @@ def _protocol_sections(summary: DetectionSummary) -> list[str]:
                   f"Paired bootstrap over the val frames ({b.get('resamples', '?')} resamples; the same frames for "
                   "both inputs" + ("; each input's seeds resampled too" if b.get("resample_seeds") else "") +
                   "); the point value is the difference of the seed means.", "",
-                  markdown_table(["difference", "class", "easy", "moderate", "hard"], rows)]
+                  markdown_table(["difference", "class", "easy", "moderate", "hard"], rows), *_d2_line(summary)]
     if summary.claims:
         lines += ["", "## The paper's claims, tested", ""]
         for c in summary.claims:
@@ -388,7 +396,7 @@ def _protocol_sections(summary: DetectionSummary) -> list[str]:
             "Detectors trained and evaluated at the paper's N = 1024 (M = 512) beside the default's; the interval "
             "is the paired bootstrap of the difference (larger N minus default).", "",
             markdown_table(["input", "class", "default N", "N = 1024", "difference [95 %]",
-                            "frustums with depth-map points (default N)", "(N = 1024)"], rows)]
+                            "frustums with depth-map points (default N)", "(N = 1024)"], rows), *_d2_line(summary)]
     if summary.fill:
         rows = [[f"`{n}`", c, str(v["frustums"]), _pct(v["received_share"]), _pct(v["mean_point_share"])]
                 for n, per in summary.fill.items() for c, v in per.items()]

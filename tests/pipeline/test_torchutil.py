@@ -172,3 +172,25 @@ def test_resume_state_logs_to_the_pipeline_logger(tmp_path, caplog):
     msgs = [r.getMessage() for r in caplog.records if r.name == "pipeline"]
     assert msgs[0].endswith("(the file records no training settings): starting over")
     assert msgs[1].startswith(f"training state {tmp_path / 'junk.pt'} cannot be resumed")
+
+
+def test_recompute_bn_statistics_averages_the_batches_and_leaves_the_rest():
+    from pipeline.torchutil import recompute_bn_statistics
+
+    torch.manual_seed(0)
+    model = torch.nn.Sequential(torch.nn.Linear(3, 3), torch.nn.Dropout(0.9), torch.nn.BatchNorm1d(3))
+    bn = model[2]
+    bn.running_mean.fill_(100.0)  # stale statistics
+    weights = {k: v.clone() for k, v in model.state_dict().items() if "running" not in k and "num_batches" not in k}
+    data = [torch.randn(8, 3) * (i + 1) + i for i in range(4)]
+    model.train()
+    n = recompute_bn_statistics(model, iter(data), lambda x: model(x))
+    assert n == 4 and model.training and bn.momentum == 0.1  # mode and momentum restored
+    feats = [model[0](x) for x in data]  # dropout was off: the BN saw the linear layer's output itself
+    torch.testing.assert_close(bn.running_mean, torch.stack([f.mean(0) for f in feats]).mean(0))
+    torch.testing.assert_close(bn.running_var, torch.stack([f.var(0, unbiased=True) for f in feats]).mean(0))
+    for k, v in weights.items():  # no parameter moved
+        torch.testing.assert_close(model.state_dict()[k], v)
+    before = bn.running_mean.clone()
+    assert recompute_bn_statistics(model, iter([]), lambda x: model(x)) == 0
+    torch.testing.assert_close(bn.running_mean, before)  # nothing to average: left as it was
