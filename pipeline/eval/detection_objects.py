@@ -68,3 +68,43 @@ def match_objects(gt_frames: Sequence[Labels], det_frames: Sequence[Labels], cls
     if not ious:
         return ObjectMatches(np.zeros(0), np.zeros(0))
     return ObjectMatches(np.concatenate(ious), np.concatenate(errs))
+
+
+def detections_profile(gt_frames: Sequence[Labels], det_frames: Sequence[Labels], cls: str,
+                       match_iou: float = 0.5, background_iou: float = 0.3) -> dict[str, Optional[float]]:
+    """What a set of 2D detections of class ``cls`` looks like against the ground truth, per frame and by score.
+
+    A detection *matches* when its 2D IoU with a ground-truth box of the class is at least ``match_iou``; it is
+    *background* when its IoU with every ground-truth box (any class, DontCare excluded) is below
+    ``background_iou``. Returns the frames, ground-truth boxes of the class per frame and their median height
+    [px], detections per frame, the shares of matching and background detections and their median scores
+    (None where there are none): the numbers that tell why one world's AP_2D differs from another's.
+    """
+    from pipeline.eval.detection import iou_2d
+
+    if len(gt_frames) != len(det_frames):
+        raise ValueError(f"{len(gt_frames)} ground-truth frames but {len(det_frames)} detection frames")
+    heights, match_s, bg_s, n_det, n_gt = [], [], [], 0, 0
+    for gt, det in zip(gt_frames, det_frames):
+        g = gt.select(gt.type == cls)
+        n_gt += len(g)
+        heights.extend((g.bbox[:, 3] - g.bbox[:, 1]).tolist())
+        d = det.select(det.type == cls) if len(det) else det
+        if len(d) == 0:
+            continue
+        n_det += len(d)
+        scores = d.score if d.score is not None else np.zeros(len(d))
+        own = iou_2d(d.bbox, g.bbox).max(axis=1) if len(g) else np.zeros(len(d))
+        others = gt.select(gt.type != "DontCare")
+        anyc = iou_2d(d.bbox, others.bbox).max(axis=1) if len(others) else np.zeros(len(d))
+        match_s.extend(scores[own >= match_iou].tolist())
+        bg_s.extend(scores[anyc < background_iou].tolist())
+    n = max(len(gt_frames), 1)
+
+    def med(v: list) -> Optional[float]:
+        return float(np.median(v)) if v else None
+
+    return {"frames": len(gt_frames), "gt_per_frame": n_gt / n, "median_gt_height_px": med(heights),
+            "detections_per_frame": n_det / n, "matched_share": len(match_s) / n_det if n_det else None,
+            "background_share": len(bg_s) / n_det if n_det else None, "median_score_matched": med(match_s),
+            "median_score_background": med(bg_s)}

@@ -546,7 +546,7 @@ def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: s
     from detection.infer import labels_by_frame, predict
     from pipeline.eval.ap_bootstrap import paired_bootstrap
     from pipeline.eval.detection import evaluate_detection, format_table, frame_ap_statistics, read_detection_frames
-    from pipeline.eval.detection_objects import match_objects
+    from pipeline.eval.detection_objects import detections_profile, match_objects
     from pipeline.kitti.files import read_labels, write_labels
     from pipeline.runs.detection_figures import write_ap_figure
     from pipeline.runs.detection_report import SeededAP, paper_claims
@@ -680,13 +680,15 @@ def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: s
                                      resample_seeds=True)
             n_study["deltas"][name] = {"n_points": [n_small, n_big], **{c: b.to_json() for c, b in delta.items()}}
             n_study["fill"][name] = {str(n_small): fill[name], str(n_big): fs.depth_fill()}
-    d2 = evaluate_detection(gts, detections_as_labels(dets, ids_int), CLASSES)
+    d2_frames = detections_as_labels(dets, ids_int)
+    d2 = evaluate_detection(gts, d2_frames, CLASSES)
     detector_2d = {c: ap_block(d2)[c].ap_2d for c in CLASSES}
+    d2_profile = {c: detections_profile(gts, d2_frames, c) for c in CLASSES}
     summary = DetectionSummary(
         src.label, split, len(frames), seeded, {n: len(frustums(n, detectors[n][0].model.n_points)) for n in inputs},
         cross=cross_seeded, deltas={n: {c: b.to_json() for c, b in v.items()} for n, v in delta_objs.items()},
         claims=claims, fill=fill, objects=objects, detector_2d=detector_2d, valid_gt=valid_gt,
-        bootstrap=boot if delta_objs else None, n_study=n_study)
+        bootstrap=boot if delta_objs else None, n_study=n_study, detector_2d_profile=d2_profile)
     write_text_atomic(run_dir / "summary.json", json.dumps(summary.to_json(), indent=2) + "\n")
     write_text_atomic(run_dir / "summary.md", markdown_summary(summary, src.label, src.is_synthetic, notes))
     results_by_input = {n: dict(zip(ids_int, own[n][0])) for n in inputs}

@@ -162,6 +162,7 @@ class DetectionSummary:
     valid_gt: Mapping[str, Sequence[int]] = field(default_factory=dict)
     bootstrap: Optional[Mapping[str, Any]] = None
     n_study: Optional[Mapping[str, Any]] = None
+    detector_2d_profile: Optional[Mapping[str, Mapping[str, Any]]] = None
 
     def __post_init__(self) -> None:
         if list(self.inputs) != list(self.frustums):
@@ -192,7 +193,8 @@ class DetectionSummary:
         if self.objects:
             out["objects"] = {n: dict(v) for n, v in self.objects.items()}
         if self.detector_2d is not None:
-            out["detector_2d"] = {c: {"2d": list(v)} for c, v in self.detector_2d.items()}
+            out["detector_2d"] = {c: {"2d": list(v), **dict((self.detector_2d_profile or {}).get(c, {}))}
+                                  for c, v in self.detector_2d.items()}
         if self.valid_gt:
             out["valid_gt"] = {c: [int(x) for x in v] for c, v in self.valid_gt.items()}
         if self.bootstrap is not None:
@@ -280,7 +282,9 @@ def world_spread(summaries: Mapping[str, Mapping[str, Any]], unseen: Sequence[st
     for c in CLASSES:
         per = {w: (summaries[w].get("detector_2d") or {}).get(c, {}).get("2d", [None] * 3)[mod] for w in names}
         m, sd = _mean_std([per[w] for w in unseen])
-        out["detector_2d"][c] = {"per_world": per, "mean_unseen": m, "std_unseen": sd}
+        prof = {w: {k: v for k, v in (summaries[w].get("detector_2d") or {}).get(c, {}).items() if k != "2d"}
+                for w in names}
+        out["detector_2d"][c] = {"per_world": per, "mean_unseen": m, "std_unseen": sd, "profile": prof}
     for inp in first.get("deltas", {}):
         out["deltas"][inp] = {c: {"per_world": {w: {"delta": summaries[w]["deltas"][inp][c]["delta"][mod],
                                                     "ci95": summaries[w]["deltas"][inp][c]["ci95"][mod]}
@@ -302,6 +306,14 @@ def markdown_worlds(spread: Mapping[str, Any], split: str) -> str:
     for c, v in spread["detector_2d"].items():
         rows.append(["2D detections: AP_2D", c, *(_cell(v["per_world"][w]) for w in names),
                      _pm(v["mean_unseen"], v["std_unseen"], len(unseen))])
+    prof_rows = []
+    for c, v in spread["detector_2d"].items():
+        for w in names:
+            p = v.get("profile", {}).get(w, {})
+            if p:
+                prof_rows.append([c, w, _num(p.get("gt_per_frame"), 2), _num(p.get("median_gt_height_px"), 0),
+                                  _num(p.get("detections_per_frame"), 2), _pct(p.get("background_share")),
+                                  _num(p.get("median_score_matched"), 2), _num(p.get("median_score_background"), 2)])
     lines = [f"# F-PointNet on worlds the detectors never saw ({split} split, moderate, R40 %)", "",
              "SYNTHETIC worlds: not KITTI results. The train world's val split shares its streets, buildings and "
              "car models with the train split; the other worlds were rendered apart (another seed).", "",
@@ -316,6 +328,12 @@ def markdown_worlds(spread: Mapping[str, Any], split: str) -> str:
                     f"{v['per_world'][w]['ci95'][1]:+.2f}]" for w in names)])
         lines += ["", "## Differences to sparse LiDAR per world (95 % paired-bootstrap intervals)", "",
                   markdown_table(["difference", "class", *names], rows)]
+    if prof_rows:
+        lines += ["", "## The 2D detections per world", "", "What the AP_2D differences come from: ground-truth boxes "
+                  "per frame and their size, detections per frame, the share on no object and the median scores.",
+                  "", markdown_table(["class", "world", "GT boxes / frame", "median GT height [px]",
+                                      "detections / frame", "on no object", "median score (on a box)",
+                                      "median score (on nothing)"], prof_rows)]
     return "\n".join(lines) + "\n"
 
 
@@ -453,6 +471,16 @@ def markdown_summary(summary: DetectionSummary, data_label: str, synthetic: bool
     if summary.detector_2d is not None:
         lines += ["", "The last row is the AP_2D of the 2D detections the frustums were cut from (an upper bound "
                   "on what the 3D stage can reach: it cannot find what the 2D detector missed)."]
+    if summary.detector_2d_profile:
+        rows = [[c, _num(v["gt_per_frame"], 2), _num(v["median_gt_height_px"], 0), _num(v["detections_per_frame"], 2),
+                 _pct(v["matched_share"]), _pct(v["background_share"]), _num(v["median_score_matched"], 2),
+                 _num(v["median_score_background"], 2)] for c, v in summary.detector_2d_profile.items()]
+        lines += ["", "The 2D detections, per class: ground-truth boxes and detections per frame, the share of "
+                  "detections on a ground-truth box of the class (2D IoU >= 0.5) and on no object (IoU < 0.3), "
+                  "and their median scores.", "",
+                  markdown_table(["class", "GT boxes / frame", "median GT height [px]", "detections / frame",
+                                  "on a GT box", "on no object", "median score (on a box)",
+                                  "median score (on nothing)"], rows)]
     thin = [f"{c} ({n[1]})" for c, n in summary.valid_gt.items() if n[1] < DEGENERATE_GT]
     if thin:
         lines += ["", f"**Degenerate AP**: fewer than {DEGENERATE_GT} valid moderate ground-truth objects for "

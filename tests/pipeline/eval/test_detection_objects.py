@@ -43,3 +43,24 @@ def test_no_overlap_takes_the_nearest_centre_and_medians_pool_frames():
     s = m.summary()
     assert s["objects"] == 2 and s["matched_share"] == 1.0 and s["median_centre_error_m"] == pytest.approx(1.6)
     assert box_centres(np.array([[0, 1.7, 10, 1.7, 0.6, 0.8, 0]]))[0] == pytest.approx([0, 0.85, 10])
+
+
+def test_detections_profile_by_hand():
+    from pipeline.eval.detection_objects import detections_profile
+
+    def boxes(types, bbox, score=None):
+        n = len(types)
+        return Labels(type=np.array(types, "<U16"), truncated=np.zeros(n), occluded=np.zeros(n, np.int64),
+                      alpha=np.zeros(n), bbox=np.array(bbox, float).reshape(-1, 4), dimensions=np.ones((n, 3)),
+                      location=np.zeros((n, 3)), rotation_y=np.zeros(n),
+                      score=None if score is None else np.array(score, float))
+
+    gt = [boxes(["Car", "DontCare"], [[0, 0, 100, 50], [300, 0, 400, 50]]), boxes(["Pedestrian"], [[0, 0, 20, 60]])]
+    det = [boxes(["Car", "Car", "Car"], [[0, 0, 100, 50], [300, 0, 400, 50], [500, 0, 600, 50]], [0.9, 0.3, 0.2]),
+           boxes(["Car"], [[0, 0, 20, 60]], [0.5])]
+    p = detections_profile(gt, det, "Car")
+    # frame 0: one match (0.9); one on a DontCare region (0.3) and one on nothing (0.2): both background, a
+    # DontCare region is no object; frame 1: a car on the pedestrian: not background (IoU 1 with a GT box), no match
+    assert p["gt_per_frame"] == 0.5 and p["detections_per_frame"] == 2.0 and p["median_gt_height_px"] == 50.0
+    assert p["matched_share"] == 0.25 and p["background_share"] == 0.5
+    assert p["median_score_matched"] == 0.9 and p["median_score_background"] == pytest.approx(0.25)
