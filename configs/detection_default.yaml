@@ -3,7 +3,7 @@
 # is configs/detection_n1024.yaml). Training: the train split's ground-truth boxes, 5 jittered frustums per box,
 # class-balanced epochs (a class of n frustums drawn with weight n^-0.5), Adam 1e-3 halved every 6 epochs; the
 # last train drive (frames 250-299) is held out, and training stops when its class-balanced loss has not
-# improved by 1 % for 4 epochs (at most 40), keeping the best epoch. Three training seeds per input: the report
+# improved by 1 % for 4 epochs (read as a 3-epoch mean; at most 40), keeping the best epoch. Three training seeds per input: the report
 # gives mean +- std over them and paired-bootstrap intervals of the differences. These are also the defaults of
 # the detection section. Depth inputs take the paper's points: the scan's points first, filled up to N with
 # points of the depth map (dense_policy sparse_fill). The shipped weights
@@ -32,6 +32,7 @@ detection:
   patience: 4
   min_delta: 0.01
   min_epochs: 6
+  smooth_epochs: 3
   seeds: [0, 1, 2]
   min_box_height_px: 25.0
   min_points: 5

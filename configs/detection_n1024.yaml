@@ -26,6 +26,7 @@ detection:
   patience: 4
   min_delta: 0.01
   min_epochs: 6
+  smooth_epochs: 3
   seeds: [0, 1, 2]
   min_box_height_px: 25.0
   min_points: 5

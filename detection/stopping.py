@@ -1,9 +1,11 @@
 """The stopping rule of detector training: stop on a plateau of the held-out loss, with a cap.
 
 The held-out loss of every epoch is measured on frustums of train-split frames kept out of training (never
-on val). Epoch e *improves* when its loss is below ``(1 - min_delta)`` times the loss of the last improving epoch
-(the first finite loss improves). Training stops after ``patience`` epochs in a row without an improvement, or
-at the cap (the configured number of epochs), and the weights of the best epoch (lowest held-out loss) are kept.
+on val). The rule reads the curve smoothed by a trailing mean over ``smooth`` epochs (1: the raw curve; the
+held-out loss of a few hundred frustums moves by 10-20 % from epoch to epoch at a high learning rate). Epoch e
+*improves* when its smoothed loss is below ``(1 - min_delta)`` times that of the last improving epoch (the first
+finite value improves). Training stops after ``patience`` epochs in a row without an improvement, or at the cap
+(the configured number of epochs), and the weights of the best epoch (lowest smoothed held-out loss) are kept.
 """
 
 from __future__ import annotations
@@ -22,19 +24,30 @@ class StopDecision:
     reason: str
 
 
+def smoothed(losses: Sequence[float], window: int) -> list[float]:
+    """Trailing mean of each epoch's loss over the last ``window`` epochs (fewer at the start); NaN when any of
+    them is not finite."""
+    if window < 1:
+        raise ValueError(f"window must be >= 1, got {window}")
+    out = []
+    for e in range(len(losses)):
+        w = [float(v) for v in losses[max(0, e - window + 1) : e + 1]]
+        out.append(sum(w) / len(w) if all(math.isfinite(v) for v in w) else math.nan)
+    return out
+
+
 def plateau_decision(losses: Sequence[float], patience: int, min_delta: float, max_epochs: int,
-                     min_epochs: int = 1) -> StopDecision:
+                     min_epochs: int = 1, smooth: int = 1) -> StopDecision:
     """Apply the rule (module docstring) to the held-out losses of epochs 0 .. len(losses) - 1.
 
     ``patience`` 0 disables the plateau test (train to the cap). Non-finite losses never improve.
     Never stops before ``min_epochs`` epochs.
     """
-    if patience < 0 or max_epochs < 1 or min_epochs < 1 or not (0 <= min_delta < 1):
+    if patience < 0 or max_epochs < 1 or min_epochs < 1 or smooth < 1 or not (0 <= min_delta < 1):
         raise ValueError(f"bad stopping rule: patience {patience}, min_delta {min_delta}, "
-                         f"max_epochs {max_epochs}, min_epochs {min_epochs}")
+                         f"max_epochs {max_epochs}, min_epochs {min_epochs}, smooth {smooth}")
     ref, best, best_epoch, since = None, math.inf, None, 0
-    for e, loss in enumerate(losses):
-        loss = float(loss)
+    for e, loss in enumerate(smoothed(losses, smooth)):
         if math.isfinite(loss) and loss < best:
             best, best_epoch = loss, e
         if math.isfinite(loss) and (ref is None or loss < ref * (1.0 - min_delta)):
@@ -45,6 +58,7 @@ def plateau_decision(losses: Sequence[float], patience: int, min_delta: float, m
     if n >= max_epochs:
         return StopDecision(True, best_epoch, f"reached the cap of {max_epochs} epochs")
     if patience and n >= min_epochs and since >= patience:
-        return StopDecision(True, best_epoch, f"no improvement of the held-out loss by {min_delta:.1%} for "
+        how = f"its {smooth}-epoch mean" if smooth > 1 else "it"
+        return StopDecision(True, best_epoch, f"the held-out loss ({how}) has not improved by {min_delta:.1%} for "
                                               f"{patience} epochs (best: epoch {best_epoch})")
     return StopDecision(False, best_epoch, "")

@@ -8,9 +8,9 @@ of every checkpoint (held-out loss, exported weights) matches its weights.
 Data: the frustums are tensors in memory; each step cuts its batch from them and augments it as a whole (no
 loader processes, no per-sample collation). An epoch is :func:`detection.sampling.epoch_order` (``class_balance``
 p: a class of n frustums drawn with weight n^-p; 0 = every frustum once). With a held-out set (frustums of
-train-split frames kept out of training), every epoch records its class-balanced held-out loss, training stops
-on a plateau of it (:mod:`detection.stopping`; ``epochs`` is the cap) and the best epoch's weights are kept
-(``best.pt``).
+train-split frames kept out of training), every epoch records its class-balanced held-out loss (and each
+class's), training stops on a plateau of it (:mod:`detection.stopping`; ``epochs`` is the cap) and the best
+epoch's weights are kept (every epoch's are on disk, ``epochs/<k>.pt``).
 
 Augmentation (per sample, per epoch; F-PointNet's two): *flip* with probability 0.5 mirrors the frustum frame in x
 (points and box centre x -> -x, heading -> pi - heading); *shift* moves points and centre along the frustum axis by
@@ -85,6 +85,7 @@ class TrainConfig:
     patience: int = 0
     min_delta: float = 0.0
     min_epochs: int = 1
+    smooth: int = 1
 
     def lr_at(self, epoch: int) -> float:
         """Learning rate of (0-based) ``epoch``."""
@@ -93,8 +94,8 @@ class TrainConfig:
 
 # The TrainConfig fields that shape the trained weights; last.pt is resumed only when they (and the frustums)
 # match. Left out on purpose: ``epochs`` (the cap: more epochs on the same settings continue the run; the lr
-# schedule does not depend on the total), ``patience`` / ``min_delta`` / ``min_epochs`` (when to stop and which
-# epoch to keep; the epochs themselves are the same), ``device`` (where the same arithmetic runs) and
+# schedule does not depend on the total), ``patience`` / ``min_delta`` / ``min_epochs`` / ``smooth`` (when to stop
+# and which epoch to keep; the epochs themselves are the same, and every epoch's weights are kept on disk), ``device`` (where the same arithmetic runs) and
 # ``num_workers`` (kept for the config's sake: batches are cut from memory).
 TRAIN_KEYS = ("width", "n_points", "n_object_points", "batch_size", "lr", "lr_decay", "decay_every", "min_lr",
               "weight_decay", "flip", "shift", "shift_sigma", "shift_max", "dropout", "seed", "classes",
@@ -292,7 +293,12 @@ def _stop(history: list[dict], cfg: TrainConfig, holdout: bool) -> StopDecision:
         done = len(history) >= cfg.epochs
         return StopDecision(done, len(history) - 1 if history else None, "reached the cap" if done else "")
     return plateau_decision([h.get("holdout_loss", float("nan")) for h in history], cfg.patience, cfg.min_delta,
-                            cfg.epochs, cfg.min_epochs)
+                            cfg.epochs, cfg.min_epochs, cfg.smooth)
+
+
+def epoch_checkpoint(out_dir: Path, epoch: int) -> Path:
+    """The weights of one epoch: ``<out_dir>/epochs/<epoch>.pt`` (model and meta, no optimiser)."""
+    return Path(out_dir) / "epochs" / f"{int(epoch):03d}.pt"
 
 
 def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike | str] = None, *,
@@ -302,8 +308,9 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
 
     With ``holdout_set`` (labelled frustums of train-split frames kept out of ``train_set``), each epoch records
     its class-balanced held-out loss (:func:`evaluate_loss`), training stops on a plateau of it
-    (:mod:`detection.stopping`, ``cfg.patience`` / ``cfg.min_delta``) and the best epoch's weights are kept
-    (``best.pt``). With ``out_dir``, writes ``out_dir/last.pt`` after each epoch and, when ``resume``, resumes
+    (:mod:`detection.stopping`, ``cfg.patience`` / ``cfg.min_delta`` / ``cfg.smooth``) and the best epoch's weights
+    are returned. With ``out_dir``, writes ``out_dir/last.pt`` (with the optimiser) and ``out_dir/epochs/<k>.pt``
+    (the weights) after each epoch, so that the kept epoch can be loaded whatever the rule, and, when ``resume``, resumes
     from it if it was made with the same settings and frustums (module docstring; otherwise it starts over and
     logs why). ``cfg.batch_size`` is the global batch over all ranks.
     """
@@ -327,7 +334,6 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
         history: list[dict] = []
         start = 0
         ckpt = Path(out_dir) / "last.pt" if out_dir is not None else None
-        best_path = Path(out_dir) / "best.pt" if out_dir is not None else None
         state = None
         if ckpt is not None and resume:
             state = torchutil.resume_state(ckpt, torchutil.training_hash(settings), device,
@@ -341,7 +347,7 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
             if log and rank == 0:
                 log(f"resumed from {ckpt} at epoch {start}")
         holdout = holdout_set is not None and len(holdout_set) > 0
-        best_state = None
+        states: dict[int, dict] = {}  # the weights of the epochs trained in this call
         plain = FrustumDataset(train_set, cfg.classes, augment=False, cfg=cfg)
         bn_rng = np.random.default_rng([cfg.seed, 271828])
         bn_idx = np.sort(bn_rng.choice(len(plain), min(cfg.bn_recompute, len(plain)), replace=False))
@@ -378,15 +384,15 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
             rec.update(epoch=epoch, lr=cfg.lr_at(epoch), seconds=time.perf_counter() - t0, batches=n_batches,
                        frustums_per_s=n_batches * per_rank_samples(cfg, env) * world / max(time.perf_counter() - t0, 1e-9))
             if holdout:
-                rec["holdout_loss"] = evaluate_loss(model, holdout_set, cfg, device, loss_weights)
+                per_class = class_losses(model, holdout_set, cfg, device, loss_weights)
+                rec["holdout_loss"] = float(np.mean(list(per_class.values())))
+                rec.update({f"holdout_{c}": v for c, v in per_class.items()})
             history.append(rec)
             decision = _stop(history, cfg, holdout)
-            if decision.best_epoch == epoch:
-                best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+            states[epoch] = {k: v.detach().clone() for k, v in model.state_dict().items()}
             if rank == 0:
                 if ckpt is not None:
-                    if holdout and decision.best_epoch == epoch:
-                        save_checkpoint(best_path, model, None, epoch, cfg, history, data=data)
+                    save_checkpoint(epoch_checkpoint(ckpt.parent, epoch), model, None, epoch, cfg, history, data=data)
                     save_checkpoint(ckpt, model, opt, epoch, cfg, history, data=data)
                 if log:
                     held = f", held-out {rec['holdout_loss']:.4f}" if holdout else ""
@@ -396,11 +402,15 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
             epochs_run += 1
         if log and rank == 0 and decision.reason:
             log(f"stopped: {decision.reason}")
-        if holdout and decision.best_epoch is not None and decision.best_epoch != len(history) - 1:
-            if best_state is None and best_path is not None and best_path.is_file():
-                best_state = read_checkpoint(best_path, device)["model"]
-            if best_state is not None:
-                model.load_state_dict(best_state)
+        best = decision.best_epoch
+        if holdout and best is not None and best != len(history) - 1:
+            if best in states:
+                model.load_state_dict(states[best])
+            elif ckpt is not None and epoch_checkpoint(ckpt.parent, best).is_file():
+                model.load_state_dict(read_checkpoint(epoch_checkpoint(ckpt.parent, best), device)["model"])
+            else:
+                raise DataError(f"the kept epoch {best}'s weights are gone (rerun the training from scratch)",
+                                epoch_checkpoint(ckpt.parent, best) if ckpt is not None else None)
         return TrainResult(model.eval(), epochs_run, history, ckpt, data, decision.best_epoch, decision.reason)
     finally:
         if started_pg:
@@ -416,17 +426,23 @@ def per_rank_samples(cfg: TrainConfig, env: torchutil.DistEnv) -> int:
     return torchutil.per_rank_batch(cfg.batch_size, env.world_size, min_per_rank=2)
 
 
-@torch.no_grad()
 def evaluate_loss(model: FPointNetV1, frustums: FrustumSet, cfg: TrainConfig, device: torch.device | str = "cpu",
                   loss_weights: LossWeights = LossWeights()) -> float:
-    """Class-balanced total loss of labelled frustums in eval mode (no augmentation): the mean over the classes
-    present of each class's mean loss, in batches of ``cfg.batch_size``. The object-point draw of batch j of a
-    class is seeded by (``cfg.seed``, j): the same frustums give the same loss on every call."""
+    """Class-balanced total loss of labelled frustums in eval mode: the mean of :func:`class_losses`."""
+    return float(np.mean(list(class_losses(model, frustums, cfg, device, loss_weights).values())))
+
+
+@torch.no_grad()
+def class_losses(model: FPointNetV1, frustums: FrustumSet, cfg: TrainConfig, device: torch.device | str = "cpu",
+                 loss_weights: LossWeights = LossWeights()) -> dict[str, float]:
+    """Mean total loss of each class's labelled frustums in eval mode (no augmentation), in batches of
+    ``cfg.batch_size``. The object-point draw of batch j of a class is seeded by (``cfg.seed``, j): the same
+    frustums give the same losses on every call."""
     ds = FrustumDataset(frustums, cfg.classes, augment=False, cfg=cfg)
     was = model.training
     model.eval()
     device = torch.device(device)
-    per_class = []
+    per_class = {}
     for c in np.unique(ds.types):
         idx = np.nonzero(ds.types == c)[0]
         total = 0.0
@@ -436,6 +452,6 @@ def evaluate_loss(model: FPointNetV1, frustums: FrustumSet, cfg: TrainConfig, de
             out = model(batch["points"].to(device), batch["one_hot"].to(device), generator=gen)
             total += float(fpointnet_loss(out, batch_targets(batch, device), model.mean_sizes,
                                           loss_weights).total) * chunk.size
-        per_class.append(total / idx.size)
+        per_class[str(c)] = total / idx.size
     model.train(was)
-    return float(np.mean(per_class))
+    return per_class

@@ -58,6 +58,8 @@ class DetectionConfig:
     patience: int = field(default=4, metadata={"min": 0})
     min_delta: float = field(default=0.01, metadata={"min": 0, "max": 0.5})
     min_epochs: int = field(default=6, metadata={"min": 1})
+    # the stopping rule reads the held-out curve as a trailing mean over this many epochs
+    smooth_epochs: int = field(default=3, metadata={"min": 1})
     seeds: tuple[int, ...] = (0, 1, 2)
     seed: int = field(default=0, metadata={"min": 0})
     # auto, cpu, cuda or cuda:N; an explicit cuda:N is kept in a plain run and refused under a multi-rank

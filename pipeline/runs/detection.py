@@ -296,13 +296,13 @@ def train_config(dc: DetectionConfig, seed: int):
                        min_lr=dc.min_lr, weight_decay=dc.weight_decay, flip=dc.flip, shift=dc.shift,
                        dropout=dc.dropout, seed=int(seed), device=dc.device, classes=CLASSES,
                        class_balance=dc.class_balance, patience=dc.patience, min_delta=dc.min_delta,
-                       min_epochs=dc.min_epochs)
+                       min_epochs=dc.min_epochs, smooth=dc.smooth_epochs)
 
 
 TRAIN_KEYS = ("width", "n_points", "m_points", "epochs", "batch_size", "lr", "lr_decay", "decay_every", "min_lr",
               "weight_decay", "flip", "shift", "dropout", "jitter", "augment_per_box", "min_box_height_px",
               "max_train_frames", "seed", "dense_policy", "class_balance", "holdout_frames", "patience",
-              "min_delta", "min_epochs")
+              "min_delta", "min_epochs", "smooth_epochs")
 """The detection keys a training stage depends on (the training seed enters as the stage's extra)."""
 
 
@@ -396,9 +396,10 @@ def train_input(name: str, cfg: ExperimentConfig, src: DataSource, out: Path, *,
     m = run_stage(stage, work)
     r = m.get("results", {})
     if not weights.is_file() and dist_env().is_main:  # stage complete, exported weights removed: export again
-        from detection.train import frustum_digest, load_model
+        from detection.train import epoch_checkpoint, frustum_digest, load_model
 
-        kept_file = train_dir / ("best.pt" if (train_dir / "best.pt").is_file() else "last.pt")
+        kept = r.get("best_epoch")
+        kept_file = epoch_checkpoint(train_dir, kept) if kept is not None else train_dir / "last.pt"
         model, meta = load_model(kept_file)
         save_checkpoint(weights, model, None, int(meta["epoch"]), tcfg, list(meta.get("history", [])),
                         {**extra, "best_epoch": int(meta["epoch"]), "stop_reason": r.get("stop_reason", "")},

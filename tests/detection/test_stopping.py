@@ -25,7 +25,7 @@ def test_stops_patience_epochs_after_the_last_real_improvement():
     curve = [10.0 * 0.8 ** e for e in range(9)] + [1.0, 0.998, 1.004, 0.995, 1.002, 0.999, 0.997]
     assert curve[8] > 1.0 * 1.01  # epoch 8 is still above the floor by more than 1 %
     n, d = _first_stop(curve, patience=3, min_delta=0.01, max_epochs=40)
-    assert n == 13 and d.stop and "no improvement" in d.reason
+    assert n == 13 and d.stop and "has not improved" in d.reason
     assert d.best_epoch == 12  # 0.995: the lowest loss seen, though below the floor by less than 1 %
 
 
@@ -53,3 +53,20 @@ def test_bad_rules_rejected():
         plateau_decision([1.0], patience=-1, min_delta=0.0, max_epochs=5)
     with pytest.raises(ValueError):
         plateau_decision([1.0], patience=1, min_delta=1.0, max_epochs=5)
+
+
+def test_smoothing_waits_out_a_lucky_epoch():
+    # a noisy curve that keeps falling on average: one lucky epoch (2) that raw patience would stop on,
+    # while its 3-epoch mean keeps improving until the floor
+    curve = [10.0, 9.0, 5.0, 8.6, 8.2, 7.5, 7.2, 6.8, 6.5, 6.2, 6.0, 6.1, 6.05, 6.1, 6.0, 6.1]
+    raw_n, raw = _first_stop(curve, patience=4, min_delta=0.01, max_epochs=40)
+    assert raw_n == 7 and raw.best_epoch == 2  # stopped on the lucky epoch, keeping it
+    n, d = _first_stop(curve, patience=4, min_delta=0.01, max_epochs=40, smooth=3)
+    assert n > 10 and d.best_epoch >= 10 and "3-epoch mean" in d.reason
+
+
+def test_smoothed_by_hand():
+    from detection.stopping import smoothed
+
+    assert smoothed([3.0, 1.0, 2.0, 6.0], 2) == [3.0, 2.0, 1.5, 4.0]
+    assert math.isnan(smoothed([1.0, math.nan, 2.0], 2)[2])

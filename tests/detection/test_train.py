@@ -194,7 +194,7 @@ def test_every_train_config_field_is_a_training_key_or_excluded_on_purpose():
 
     from detection.train import TRAIN_KEYS
 
-    excluded = {"epochs", "device", "num_workers", "patience", "min_delta", "min_epochs"}
+    excluded = {"epochs", "device", "num_workers", "patience", "min_delta", "min_epochs", "smooth"}
     assert {f.name for f in fields(TrainConfig)} == set(TRAIN_KEYS) | excluded
 
 
@@ -204,20 +204,23 @@ def test_holdout_stops_on_a_plateau_and_keeps_the_best_epoch(tmp_path, rng):
     # min_delta 0.9: only a tenfold drop counts as an improvement, so epoch 0 improves and the next two do not
     cfg = _tiny(epochs=8, patience=2, min_delta=0.9, class_balance=1.0)
     r = train(fs, cfg, tmp_path, holdout_set=held)
-    assert r.epochs_run == 3 and "no improvement" in r.stop_reason
+    assert r.epochs_run == 3 and "has not improved" in r.stop_reason
     losses = [h["holdout_loss"] for h in r.history]
     assert all(np.isfinite(losses)) and r.best_epoch == int(np.argmin(losses))
-    best = read_checkpoint(tmp_path / "best.pt")
+    assert sorted(p.name for p in (tmp_path / "epochs").glob("*.pt")) == ["000.pt", "001.pt", "002.pt"]
+    best = read_checkpoint(tmp_path / "epochs" / f"{r.best_epoch:03d}.pt")
     assert best["meta"]["epoch"] == r.best_epoch
     for k, v in r.model.state_dict().items():  # the returned model holds the best epoch's weights
         torch.testing.assert_close(v, best["model"][k])
     # the held-out loss is the mean of the per-class mean losses, in eval mode
     from detection.train import evaluate_loss
 
-    model, _ = load_model(tmp_path / "best.pt")
+    model, _ = load_model(tmp_path / "epochs" / f"{r.best_epoch:03d}.pt")
     per_class = [evaluate_loss(model, held.select(held.types == c), cfg) for c in ("Car", "Pedestrian", "Cyclist")]
     assert evaluate_loss(model, held, cfg) == pytest.approx(np.mean(per_class), rel=1e-5)
     assert r.history[r.best_epoch]["holdout_loss"] == pytest.approx(np.mean(per_class), rel=1e-5)
+    assert [r.history[r.best_epoch][f"holdout_{c}"] for c in ("Car", "Pedestrian", "Cyclist")] == pytest.approx(
+        per_class, rel=1e-5)
     # a rerun finds the stopped run and trains nothing more, keeping the same best weights
     r2 = train(fs, cfg, tmp_path, holdout_set=held)
     assert r2.epochs_run == 0 and r2.best_epoch == r.best_epoch
