@@ -550,7 +550,7 @@ def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: s
     from pipeline.eval.detection_objects import detections_profile, match_objects
     from pipeline.kitti.files import read_labels, write_labels
     from pipeline.runs.detection_figures import write_ap_figure
-    from pipeline.runs.detection_report import SeededAP, paper_claims
+    from pipeline.runs.detection_report import SeededAP, cross_checks, paper_claims
 
     dc = cfg.detection
     layout = ObjectLayout(src.root)
@@ -688,7 +688,7 @@ def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: s
     summary = DetectionSummary(
         src.label, split, len(frames), seeded, {n: len(frustums(n, detectors[n][0].model.n_points)) for n in inputs},
         cross=cross_seeded, deltas={n: {c: b.to_json() for c, b in v.items()} for n, v in delta_objs.items()},
-        claims=claims, fill=fill, objects=objects, detector_2d=detector_2d, valid_gt=valid_gt,
+        claims=claims, checks=cross_checks(cross_seeded), fill=fill, objects=objects, detector_2d=detector_2d, valid_gt=valid_gt,
         bootstrap=boot if delta_objs else None, n_study=n_study, detector_2d_profile=d2_profile)
     write_text_atomic(run_dir / "summary.json", json.dumps(summary.to_json(), indent=2) + "\n")
     write_text_atomic(run_dir / "summary.md", markdown_summary(summary, src.label, src.is_synthetic, notes))

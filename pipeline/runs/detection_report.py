@@ -156,6 +156,7 @@ class DetectionSummary:
     cross: Mapping[str, Mapping[str, SeededAP]] = field(default_factory=dict)
     deltas: Mapping[str, Mapping[str, dict]] = field(default_factory=dict)
     claims: Sequence[Mapping[str, Any]] = ()
+    checks: Sequence[Mapping[str, Any]] = ()
     fill: Mapping[str, Mapping[str, dict]] = field(default_factory=dict)
     objects: Mapping[str, Mapping[str, dict]] = field(default_factory=dict)
     detector_2d: Optional[Mapping[str, Triple]] = None
@@ -188,6 +189,8 @@ class DetectionSummary:
             out["deltas"] = {n: dict(v) for n, v in self.deltas.items()}
         if self.claims:
             out["claims"] = [dict(c) for c in self.claims]
+        if self.checks:
+            out["checks"] = [dict(c) for c in self.checks]
         if self.fill:
             out["fill"] = {n: dict(v) for n, v in self.fill.items()}
         if self.objects:
@@ -209,6 +212,33 @@ DEGENERATE_GT = 10
 """Below this many valid (moderate) ground-truth objects of a class, R40 AP takes only a few values."""
 WITHIN_POINTS = 3.0
 """The tolerance of the paper's "dense w/o PP is on a par with sparse" claim [AP points]."""
+
+
+CROSS_TOLERANCE = 10.0
+"""How far [AP points] an input's detectors may fall below the sparse detectors on the scan's own frustums before
+the report calls their training suspect."""
+
+
+def cross_checks(cross: Mapping[str, Mapping[str, "SeededAP"]], tolerance: float = CROSS_TOLERANCE) -> list[dict]:
+    """Each input's detectors on the sparse frustums against the sparse detectors (moderate AP_3D, seed means).
+
+    A detector trained on depth that scores far below the sparse detectors on the scan's own points has not
+    learned F-PointNet's task, whatever its depth: such a row measures its training, not the depth. One entry
+    per input and class: the difference and ``ok`` (within ``tolerance`` points, or None without ground truth).
+    """
+    out: list[dict] = []
+    if "sparse" not in cross or "sparse" not in cross["sparse"]:
+        return out
+    ref = cross["sparse"]["sparse"]
+    for name, row in cross.items():
+        if name == "sparse" or "sparse" not in row:
+            continue
+        for c in CLASSES:
+            a, b = row["sparse"].mean(c, "3d")[1], ref.mean(c, "3d")[1]
+            d = None if a is None or b is None else a - b
+            out.append({"input": name, "class": c, "on": "sparse", "difference": d, "tolerance": tolerance,
+                        "ok": None if d is None else bool(d >= -tolerance)})
+    return out
 
 
 def paper_claims(deltas: Mapping[str, Mapping[str, Any]], pp_vs_dense: Optional[Mapping[str, Any]] = None,
@@ -371,6 +401,15 @@ def _protocol_sections(summary: DetectionSummary) -> list[str]:
                   "frustums", "", "A row is one input's detectors (mean ± std over seeds); the diagonal is the table "
                   "above. A detector that fails on the scan's own points (column `sparse`) is a failed training, "
                   "not a property of the depth.", "", markdown_table(head, rows), *_d2_line(summary)]
+        bad = [c for c in summary.checks if c["ok"] is False]
+        if bad:
+            lines += ["", "**Suspect trainings** (more than "
+                      f"{bad[0]['tolerance']:g} points below the sparse detectors on the scan's own frustums): "
+                      + ", ".join(f"`{c['input']}` {c['class']} ({c['difference']:+.2f})" for c in bad)
+                      + ". Their rows measure the training, not the depth."]
+        elif summary.checks:
+            lines += ["", f"Every input's detectors are within {summary.checks[0]['tolerance']:g} points of the "
+                      "sparse detectors on the scan's own frustums (moderate AP_3D)."]
     if summary.deltas:
         b = summary.bootstrap or {}
         rows = []
@@ -503,5 +542,6 @@ def markdown_summary(summary: DetectionSummary, data_label: str, synthetic: bool
 
 
 __all__ = ["CLASSES", "DIFFS", "INPUT_LABELS", "PAPER_TABLE5", "PAPER_ROW", "DEGENERATE_GT", "WITHIN_POINTS",
-           "ClassAP", "APBlock", "SeededAP", "DetectionSummary", "ap_block", "paper_claims", "markdown_summary",
+           "CROSS_TOLERANCE", "ClassAP", "APBlock", "SeededAP", "DetectionSummary", "ap_block", "cross_checks",
+           "paper_claims", "markdown_summary",
            "world_spread", "markdown_worlds"]

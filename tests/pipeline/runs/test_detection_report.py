@@ -158,3 +158,21 @@ def test_world_spread_by_hand():
     assert "| `sparse` | Car | 90.00 | 60.00 | 70.00 | 65.00 ± 7.07 |" in md and "train (train world)" in md
     with pytest.raises(ValueError, match="no summary"):
         world_spread({"a": world(1.0, 1.0)}, unseen=["c"])
+
+
+def test_cross_checks_flag_a_detector_that_fails_on_the_scans_points():
+    from pipeline.runs.detection_report import cross_checks
+
+    def row(on_sparse, *others):
+        return {"sparse": on_sparse, **{k: SeededAP((_block(v),)) for k, v in zip(("dense", "dense_pp"), others)}}
+
+    cross = {"sparse": row(SeededAP((_block(80.0),)), 70.0, 72.0),
+             "dense": row(SeededAP((_block(65.0), _block(67.0))), 75.0, 74.0),
+             "dense_pp": row(SeededAP((_block(78.0),)), 1.0, 79.0)}
+    checks = {(c["input"], c["class"]): c for c in cross_checks(cross)}
+    assert checks[("dense", "Car")]["difference"] == pytest.approx(-14.0) and checks[("dense", "Car")]["ok"] is False
+    assert checks[("dense_pp", "Car")]["ok"] is True and checks[("dense_pp", "Cyclist")]["ok"] is None
+    s = DetectionSummary("d", "val", 3, {n: cross[n][n] for n in cross}, {n: 1 for n in cross}, cross=cross,
+                         checks=cross_checks(cross))
+    md = markdown_summary(s, "d", True, {})
+    assert "**Suspect trainings**" in md and "`dense` Car (-14.00)" in md and "`dense_pp` Car" not in md

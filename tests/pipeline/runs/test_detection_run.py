@@ -81,7 +81,7 @@ def test_train_and_run_detection_end_to_end(tree, zero_residual, tmp_path, capsy
     run_dir = out / "detection" / "val"
     summary = json.loads((run_dir / "summary.json").read_text())
     assert list(summary) == ["data", "split", "recall_points", "inputs", "seeds", "frames", "frustums", "cross",
-                             "deltas", "claims", "fill", "objects", "detector_2d", "valid_gt", "bootstrap"]
+                             "deltas", "claims", "checks", "fill", "objects", "detector_2d", "valid_gt", "bootstrap"]
     assert summary["split"] == "val" and summary["recall_points"] == 40 and summary["frames"] == 4
     assert summary["seeds"] == 1 and summary["bootstrap"]["resamples"] == 1000
     # the protocol's parts: the cross matrix's diagonal is the inputs' own AP, a delta and its interval per class,
