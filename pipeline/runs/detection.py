@@ -39,7 +39,7 @@ import json
 import logging
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Callable, Optional, Sequence
+from typing import Callable, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -538,6 +538,49 @@ def _mean_objects(per_seed: list[dict]) -> dict:
     return out
 
 
+def n_study_block(cfg: ExperimentConfig, inputs: Sequence[str], detectors: Mapping[str, list[Detector]],
+                  seeded: Mapping, stats: Mapping, fill: Mapping, gts: list, ids_int: list[int],
+                  frustums: Callable) -> Optional[dict]:
+    """The N study of ``run detection``: the sparse / dense_pp detectors of ``detection.n_study_weights`` (default
+    the shipped ``pipeline/weights/detection_n1024``) on their own frustums at their N, beside this run's
+    detectors, with the paired bootstrap of AP_3D(their N) - AP_3D(this run's N). None when there are none."""
+    from detection.infer import labels_by_frame, predict
+    from pipeline.eval.ap_bootstrap import paired_bootstrap
+    from pipeline.eval.detection import evaluate_detection, frame_ap_statistics
+    from pipeline.runs.detection_report import SeededAP
+
+    dc = cfg.detection
+    study_dir = Path(dc.n_study_weights) if dc.n_study_weights else DEFAULT_N_STUDY_DIR
+    study = [n for n in ("sparse", "dense_pp") if n in inputs and ((study_dir / n).is_dir()
+                                                                  or (study_dir / f"{n}.pt").is_file())]
+    if not (dc.n_study and study):
+        return None
+    out: dict = {"weights": str(study_dir), "inputs": {}, "deltas": {}, "fill": {}}
+    for name in study:
+        other = load_detectors(name, study_dir, dc, dc.device)
+        n_big, n_small = other[0].model.n_points, detectors[name][0].model.n_points
+        if n_big == n_small:
+            log.info("N study skipped for %s: its detectors in %s have this run's N (%d)", name, study_dir, n_big)
+            continue
+        fs = frustums(name, n_big)
+        frames_by_seed = []
+        for d in other:
+            if d.model.n_points != n_big:
+                raise DataError(f"the N-study detectors of {name!r} differ in N", d.path)
+            per_frame = labels_by_frame(predict(d.model, fs, batch_size=dc.infer_batch_size,
+                                                device=next(d.model.parameters()).device, classes=CLASSES,
+                                                seed=dc.seed), ids_int)
+            frames_by_seed.append([per_frame[i] for i in ids_int])
+        big = SeededAP(tuple(ap_block(evaluate_detection(gts, df, CLASSES)) for df in frames_by_seed))
+        out["inputs"][name] = {str(n_small): seeded[name].to_json(), str(n_big): big.to_json()}
+        big_stats = [frame_ap_statistics(gts, df, CLASSES, "3d") for df in frames_by_seed]
+        delta = paired_bootstrap(big_stats, stats[name], n_resamples=dc.bootstrap_resamples, seed=dc.seed,
+                                 resample_seeds=True)
+        out["deltas"][name] = {"n_points": [n_small, n_big], **{c: b.to_json() for c, b in delta.items()}}
+        out["fill"][name] = {str(n_small): fill[name], str(n_big): fs.depth_fill()}
+    return out if out["inputs"] else None
+
+
 def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: str = "val",
                   inputs: Sequence[str] = ("sparse", "dense", "dense_pp"), detections_path: Optional[Path] = None,
                   weights_dir: Optional[Path] = None, train_first: bool = False, workers: int = 1,
@@ -652,35 +695,7 @@ def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: s
     fill = {n: frustums(n, detectors[n][0].model.n_points).depth_fill() for n in inputs}
     objects = {n: {c: _mean_objects([match_objects(gts, df, c).summary() for df in own[n]]) for c in CLASSES}
                for n in inputs}
-    n_study = None
-    study_dir = Path(dc.n_study_weights) if dc.n_study_weights else DEFAULT_N_STUDY_DIR
-    study = [n for n in ("sparse", "dense_pp") if n in inputs and ((study_dir / n).is_dir()
-                                                                  or (study_dir / f"{n}.pt").is_file())]
-    if dc.n_study and study:
-        n_study = {"weights": str(study_dir), "inputs": {}, "deltas": {}, "fill": {}}
-        for name in study:
-            other = load_detectors(name, study_dir, dc, dc.device)
-            n_big = other[0].model.n_points
-            if n_big == detectors[name][0].model.n_points:
-                log.info("N study skipped for %s: its detectors in %s have this run's N (%d)", name, study_dir, n_big)
-                continue
-            fs = frustums(name, n_big)
-            frames_by_seed = []
-            for d in other:
-                if d.model.n_points != n_big:
-                    raise DataError(f"the N-study detectors of {name!r} differ in N", d.path)
-                per_frame = labels_by_frame(predict(d.model, fs, batch_size=dc.infer_batch_size,
-                                                    device=next(d.model.parameters()).device, classes=CLASSES,
-                                                    seed=dc.seed), ids_int)
-                frames_by_seed.append([per_frame[i] for i in ids_int])
-            big = SeededAP(tuple(ap_block(evaluate_detection(gts, df, CLASSES)) for df in frames_by_seed))
-            n_small = detectors[name][0].model.n_points
-            n_study["inputs"][name] = {str(n_small): seeded[name].to_json(), str(n_big): big.to_json()}
-            big_stats = [frame_ap_statistics(gts, df, CLASSES, "3d") for df in frames_by_seed]
-            delta = paired_bootstrap(big_stats, stats[name], n_resamples=dc.bootstrap_resamples, seed=dc.seed,
-                                     resample_seeds=True)
-            n_study["deltas"][name] = {"n_points": [n_small, n_big], **{c: b.to_json() for c, b in delta.items()}}
-            n_study["fill"][name] = {str(n_small): fill[name], str(n_big): fs.depth_fill()}
+    n_study = n_study_block(cfg, inputs, detectors, seeded, stats, fill, gts, ids_int, frustums)
     d2_frames = detections_as_labels(dets, ids_int)
     d2 = evaluate_detection(gts, d2_frames, CLASSES)
     detector_2d = {c: ap_block(d2)[c].ap_2d for c in CLASSES}
@@ -688,8 +703,8 @@ def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: s
     summary = DetectionSummary(
         src.label, split, len(frames), seeded, {n: len(frustums(n, detectors[n][0].model.n_points)) for n in inputs},
         cross=cross_seeded, deltas={n: {c: b.to_json() for c, b in v.items()} for n, v in delta_objs.items()},
-        claims=claims, checks=cross_checks(cross_seeded), fill=fill, objects=objects, detector_2d=detector_2d, valid_gt=valid_gt,
-        bootstrap=boot if delta_objs else None, n_study=n_study, detector_2d_profile=d2_profile)
+        claims=claims, checks=cross_checks(cross_seeded), fill=fill, objects=objects, detector_2d=detector_2d,
+        valid_gt=valid_gt, bootstrap=boot if delta_objs else None, n_study=n_study, detector_2d_profile=d2_profile)
     write_text_atomic(run_dir / "summary.json", json.dumps(summary.to_json(), indent=2) + "\n")
     write_text_atomic(run_dir / "summary.md", markdown_summary(summary, src.label, src.is_synthetic, notes))
     results_by_input = {n: dict(zip(ids_int, own[n][0])) for n in inputs}
