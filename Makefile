@@ -36,8 +36,8 @@ test: install lint
 	OMP_NUM_THREADS=2 $(PY) -m pytest -q
 
 # The main job: F-PointNet on sparse LiDAR vs DenseLiDAR depth (with and without post-processing), KITTI AP_3D
-# (R40), on the embedded synthetic world (rendered on first use into data/synth/). Until detector weights are
-# shipped, --train trains each input's detector on the train split first (cached stages).
+# (R40), on the embedded synthetic world (rendered on first use into data/synth/), with the shipped completion
+# and detector weights (pipeline/weights/: three training seeds per input); --train would train them first.
 run: install
 	$(VENV)/bin/pipeline run detection --split val --workers 2
 
