@@ -182,6 +182,12 @@ def _write_loss_plot(csv_path: Path, png_path: Path) -> None:
     if curve:
         ax = axes[0, 1]
         ax.plot([c[0] for c in curve], [c[1] for c in curve], marker="o", ms=3, label="DenseLiDAR")
+        baseline = csv_path.parent / "holdout_pseudo.json"
+        if baseline.is_file():
+            import json
+
+            ref = json.loads(baseline.read_text())["rmse_mm"]
+            ax.axhline(ref, color="k", ls="--", lw=1, label=f"pseudo depth ({ref:.0f} mm)")
         ax.set_xlabel("training time [h]")
         ax.set_ylabel("RMSE on held-out train drives [mm]")
         ax.grid(alpha=0.3)
