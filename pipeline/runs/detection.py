@@ -581,17 +581,61 @@ def n_study_block(cfg: ExperimentConfig, inputs: Sequence[str], detectors: Mappi
     return out if out["inputs"] else None
 
 
+def score_detectors(detectors: Mapping[str, list[Detector]], inputs: Sequence[str], frustums: Callable,
+                    frames: Sequence[ObjectFrame], gts: list, run_dir: Path, dc: DetectionConfig, split: str
+                    ) -> tuple[dict, dict, dict]:
+    """Every input's detectors on every input's frustums: (cross, own, valid_gt).
+
+    ``cross[d][f]``: the APBlocks of input d's detectors (one per seed) on input f's frustums; ``own[d]``: per
+    seed, the detections of d's detectors on d's own frustums as the devkit reads them back from the KITTI
+    result files written to ``<run>/<d>/seed<k>/data``; ``valid_gt``: valid ground-truth counts per class.
+    """
+    from detection.infer import labels_by_frame, predict
+    from pipeline.eval.detection import evaluate_detection, format_table, read_detection_frames
+    from pipeline.kitti.files import write_labels
+
+    ids = [f.frame_id for f in frames]
+    ids_int = [int(i) for i in ids]
+    cross: dict[str, dict[str, list]] = {d: {f: [] for f in inputs} for d in inputs}
+    own: dict[str, list] = {d: [] for d in inputs}
+    valid_gt: dict = {}
+    for name in inputs:
+        for d in detectors[name]:
+            for fr_name in inputs:
+                fs = frustums(fr_name, d.model.n_points)
+                pred = predict(d.model, fs, batch_size=dc.infer_batch_size, device=next(d.model.parameters()).device,
+                               classes=CLASSES, seed=dc.seed)
+                per_frame = labels_by_frame(pred, ids_int)
+                if fr_name == name:  # the detector on its own input: KITTI result files, scored as written
+                    data_dir = d.results_dir(run_dir, name)
+                    data_dir.mkdir(parents=True, exist_ok=True)
+                    for stale in data_dir.glob("*.txt"):
+                        if stale.stem not in ids:
+                            stale.unlink()
+                    for fid in ids:
+                        write_labels(data_dir / f"{fid}.txt", per_frame[int(fid)])
+                    det_frames = read_detection_frames(frames[0].label_2.parent, data_dir, ids)[2]
+                    own[name].append(det_frames)
+                else:
+                    det_frames = [per_frame[i] for i in ids_int]
+                res = evaluate_detection(gts, det_frames, CLASSES)
+                valid_gt = {c: [int(x) for x in res.num_gt[c]] for c in CLASSES}
+                cross[name][fr_name].append(ap_block(res))
+                if fr_name == name:
+                    log.info("detection %s %s %s:\n%s", split, name, d.label, format_table(res, 40))
+    return cross, own, valid_gt
+
+
 def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: str = "val",
                   inputs: Sequence[str] = ("sparse", "dense", "dense_pp"), detections_path: Optional[Path] = None,
                   weights_dir: Optional[Path] = None, train_first: bool = False, workers: int = 1,
                   shard: Shard = Shard(), export_pickle: bool = False,
                   progress: Optional[Callable[[str], None]] = None) -> DetectionRunResult:
     """Depth maps, frustums, inference, result files, AP, the comparison protocol and reports for ``inputs``."""
-    from detection.infer import labels_by_frame, predict
     from pipeline.eval.ap_bootstrap import paired_bootstrap
-    from pipeline.eval.detection import evaluate_detection, format_table, frame_ap_statistics, read_detection_frames
+    from pipeline.eval.detection import evaluate_detection, frame_ap_statistics
     from pipeline.eval.detection_objects import detections_profile, match_objects
-    from pipeline.kitti.files import read_labels, write_labels
+    from pipeline.kitti.files import read_labels
     from pipeline.runs.detection_figures import write_ap_figure
     from pipeline.runs.detection_report import SeededAP, cross_checks, paper_claims
 
@@ -644,34 +688,9 @@ def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: s
                 detections_path=det_path, workers=workers, export_pickle=export_pickle)
         return frustum_sets[(name, n_points)]
 
-    cross: dict[str, dict[str, list]] = {d: {f: [] for f in inputs} for d in inputs}
-    own: dict[str, list] = {d: [] for d in inputs}
+    cross, own, valid_gt = score_detectors(detectors, inputs, frustums, frames, gts, run_dir, dc, split)
     notes: dict[str, str] = {}
-    valid_gt: dict = {}
     for name in inputs:
-        for d in detectors[name]:
-            for fr_name in inputs:
-                fs = frustums(fr_name, d.model.n_points)
-                pred = predict(d.model, fs, batch_size=dc.infer_batch_size, device=next(d.model.parameters()).device,
-                               classes=CLASSES, seed=dc.seed)
-                per_frame = labels_by_frame(pred, ids_int)
-                if fr_name == name:  # the detector on its own input: KITTI result files, scored as written
-                    data_dir = d.results_dir(run_dir, name)
-                    data_dir.mkdir(parents=True, exist_ok=True)
-                    for stale in data_dir.glob("*.txt"):
-                        if stale.stem not in ids:
-                            stale.unlink()
-                    for fid in ids:
-                        write_labels(data_dir / f"{fid}.txt", per_frame[int(fid)])
-                    det_frames = read_detection_frames(frames[0].label_2.parent, data_dir, ids)[2]
-                    own[name].append(det_frames)
-                else:
-                    det_frames = [per_frame[i] for i in ids_int]
-                res = evaluate_detection(gts, det_frames, CLASSES)
-                valid_gt = {c: [int(x) for x in res.num_gt[c]] for c in CLASSES}
-                cross[name][fr_name].append(ap_block(res))
-                if fr_name == name:
-                    log.info("detection %s %s %s:\n%s", split, name, d.label, format_table(res, 40))
         first = detectors[name][0]
         extra = dict(first.meta.get("extra", {}))
         notes[name] = (f"{len(detectors[name])} detector(s) {', '.join(str(d.path) for d in detectors[name])} "
