@@ -14,19 +14,20 @@ detection:
   width: 0.25
   n_points: 1024
   m_points: 512
-  epochs: 40
+  epochs: 30
   batch_size: 32
   lr: 0.001
   lr_decay: 0.5
-  decay_every: 6
+  decay_every: 4
   jitter: 0.1
   augment_per_box: 5
   class_balance: 0.5
   holdout_frames: 50
   patience: 4
   min_delta: 0.01
-  min_epochs: 6
+  min_epochs: 8
   smooth_epochs: 3
+  stop_on: box_error
   seeds: [0, 1, 2]
   min_box_height_px: 25.0
   min_points: 5

@@ -1,7 +1,7 @@
-"""The stopping rule of detector training: stop on a plateau of the held-out loss, with a cap.
+"""The stopping rule of detector training: stop on a plateau of a held-out measure, with a cap.
 
-The held-out loss of every epoch is measured on frustums of train-split frames kept out of training (never
-on val). The rule reads the curve smoothed by a trailing mean over ``smooth`` epochs (1: the raw curve; the
+The measure (lower is better: the held-out box error or loss, :data:`detection.train.STOP_MEASURES`) of every
+epoch is taken on frustums of train-split frames kept out of training (never on val). The rule reads the curve smoothed by a trailing mean over ``smooth`` epochs (1: the raw curve; the
 held-out loss of a few hundred frustums moves by 10-20 % from epoch to epoch at a high learning rate). Epoch e
 *improves* when its smoothed loss is below ``(1 - min_delta)`` times that of the last improving epoch (the first
 finite value improves). Training stops after ``patience`` epochs in a row without an improvement, or at the cap
@@ -59,6 +59,6 @@ def plateau_decision(losses: Sequence[float], patience: int, min_delta: float, m
         return StopDecision(True, best_epoch, f"reached the cap of {max_epochs} epochs")
     if patience and n >= min_epochs and since >= patience:
         how = f"its {smooth}-epoch mean" if smooth > 1 else "it"
-        return StopDecision(True, best_epoch, f"the held-out loss ({how}) has not improved by {min_delta:.1%} for "
-                                              f"{patience} epochs (best: epoch {best_epoch})")
+        return StopDecision(True, best_epoch, f"the held-out measure ({how}) has not improved by {min_delta:.1%} "
+                                              f"for {patience} epochs (best: epoch {best_epoch})")
     return StopDecision(False, best_epoch, "")

@@ -86,6 +86,7 @@ class TrainConfig:
     min_delta: float = 0.0
     min_epochs: int = 1
     smooth: int = 1
+    stop_on: str = "box_error"
 
     def lr_at(self, epoch: int) -> float:
         """Learning rate of (0-based) ``epoch``."""
@@ -95,7 +96,8 @@ class TrainConfig:
 # The TrainConfig fields that shape the trained weights; last.pt is resumed only when they (and the frustums)
 # match. Left out on purpose: ``epochs`` (the cap: more epochs on the same settings continue the run; the lr
 # schedule does not depend on the total), ``patience`` / ``min_delta`` / ``min_epochs`` / ``smooth`` (when to stop
-# and which epoch to keep; the epochs themselves are the same, and every epoch's weights are kept on disk), ``device`` (where the same arithmetic runs) and
+# and which epoch to keep, and ``stop_on``, the held-out measure they read; the epochs themselves are the same, and
+# every epoch's weights are kept on disk), ``device`` (where the same arithmetic runs) and
 # ``num_workers`` (kept for the config's sake: batches are cut from memory).
 TRAIN_KEYS = ("width", "n_points", "n_object_points", "batch_size", "lr", "lr_decay", "decay_every", "min_lr",
               "weight_decay", "flip", "shift", "shift_sigma", "shift_max", "dropout", "seed", "classes",
@@ -292,8 +294,51 @@ def _stop(history: list[dict], cfg: TrainConfig, holdout: bool) -> StopDecision:
     if not holdout:
         done = len(history) >= cfg.epochs
         return StopDecision(done, len(history) - 1 if history else None, "reached the cap" if done else "")
-    return plateau_decision([h.get("holdout_loss", float("nan")) for h in history], cfg.patience, cfg.min_delta,
+    key = STOP_MEASURES[cfg.stop_on]
+    return plateau_decision([h.get(key, float("nan")) for h in history], cfg.patience, cfg.min_delta,
                             cfg.epochs, cfg.min_epochs, cfg.smooth)
+
+
+#: What the stopping rule can read in an epoch's record: ``box_error`` = 1 - the class-balanced share of held-out
+#: frustums whose predicted 3D box reaches the class's KITTI IoU (0.7 Car, 0.5 others) with its ground-truth box;
+#: ``loss`` = the class-balanced held-out loss.
+STOP_MEASURES = {"box_error": "holdout_box_error", "loss": "holdout_loss"}
+BOX_IOU = {"Car": 0.7, "Pedestrian": 0.5, "Cyclist": 0.5}
+"""The 3D IoU a held-out box must reach to count as found (KITTI's AP_3D thresholds)."""
+
+
+def box_accuracy(model: FPointNetV1, frustums: FrustumSet, cfg: TrainConfig, device: torch.device | str = "cpu"
+                 ) -> dict[str, float]:
+    """Per class, the share of labelled frustums whose predicted box (eval mode, as at inference) has a 3D IoU
+    with the frustum's ground-truth box of at least :data:`BOX_IOU` of its class.
+
+    Unlike the loss, which a few boxes with a flipped heading or a far-off centre dominate, this counts boxes
+    the way AP_3D does (found or not), so its plateau is AP's. The object-point draw is seeded by ``cfg.seed``.
+    """
+    from detection.infer import predict
+    from pipeline.eval.detection import iou_3d_pairs
+
+    pred = predict(model, frustums, batch_size=cfg.batch_size, device=device, classes=cfg.classes, seed=cfg.seed)
+    b = frustums.box3d  # (F, 7) h, w, l, x, y, z, ry
+    gt7 = np.concatenate([b[:, 3:6], b[:, 0:3], b[:, 6:7]], axis=1)
+    pr7 = np.concatenate([pred.location, pred.dimensions, pred.rotation_y[:, None]], axis=1)
+    iou = iou_3d_pairs(gt7, pr7) if len(frustums) else np.zeros(0)
+    out = {}
+    for c in np.unique(frustums.types):
+        sel = frustums.types == c
+        out[str(c)] = float((iou[sel] >= BOX_IOU.get(str(c), 0.5)).mean())
+    return out
+
+
+def _holdout_record(model: FPointNetV1, holdout_set: FrustumSet, cfg: TrainConfig, device: torch.device,
+                    loss_weights: LossWeights) -> dict[str, float]:
+    """The held-out part of an epoch's record: class-balanced loss and box error, and each class's."""
+    per_class = class_losses(model, holdout_set, cfg, device, loss_weights)
+    acc = box_accuracy(model, holdout_set, cfg, device)
+    return {"holdout_loss": float(np.mean(list(per_class.values()))),
+            **{f"holdout_{c}": v for c, v in per_class.items()},
+            "holdout_box_error": 1.0 - float(np.mean(list(acc.values()))),
+            **{f"holdout_box_acc_{c}": v for c, v in acc.items()}}
 
 
 def epoch_checkpoint(out_dir: Path, epoch: int) -> Path:
@@ -348,6 +393,11 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
                 log(f"resumed from {ckpt} at epoch {start}")
         holdout = holdout_set is not None and len(holdout_set) > 0
         states: dict[int, dict] = {}  # the weights of the epochs trained in this call
+        if start == 0 and ckpt is not None and rank == 0:  # starting over: no epoch of another run may be kept
+            for stale in (ckpt.parent / "epochs").glob("*.pt"):
+                stale.unlink()
+        if holdout and ckpt is not None and cfg.stop_on in STOP_MEASURES:
+            _backfill_holdout(history, ckpt.parent, holdout_set, cfg, device, loss_weights)
         plain = FrustumDataset(train_set, cfg.classes, augment=False, cfg=cfg)
         bn_rng = np.random.default_rng([cfg.seed, 271828])
         bn_idx = np.sort(bn_rng.choice(len(plain), min(cfg.bn_recompute, len(plain)), replace=False))
@@ -384,9 +434,7 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
             rec.update(epoch=epoch, lr=cfg.lr_at(epoch), seconds=time.perf_counter() - t0, batches=n_batches,
                        frustums_per_s=n_batches * per_rank_samples(cfg, env) * world / max(time.perf_counter() - t0, 1e-9))
             if holdout:
-                per_class = class_losses(model, holdout_set, cfg, device, loss_weights)
-                rec["holdout_loss"] = float(np.mean(list(per_class.values())))
-                rec.update({f"holdout_{c}": v for c, v in per_class.items()})
+                rec.update(_holdout_record(model, holdout_set, cfg, device, loss_weights))
             history.append(rec)
             decision = _stop(history, cfg, holdout)
             states[epoch] = {k: v.detach().clone() for k, v in model.state_dict().items()}
@@ -395,7 +443,8 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
                     save_checkpoint(epoch_checkpoint(ckpt.parent, epoch), model, None, epoch, cfg, history, data=data)
                     save_checkpoint(ckpt, model, opt, epoch, cfg, history, data=data)
                 if log:
-                    held = f", held-out {rec['holdout_loss']:.4f}" if holdout else ""
+                    held = (f", held-out loss {rec['holdout_loss']:.4f}, box error {rec['holdout_box_error']:.4f}"
+                            if holdout else "")
                     log(f"epoch {epoch}: loss {rec.get('total', float('nan')):.4f}{held} lr {rec['lr']:.2e} "
                         f"({rec['seconds']:.1f} s, {rec['frustums_per_s']:.0f} frustums/s)")
             epoch += 1
@@ -419,6 +468,20 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
 
 def _forward_batch(model: FPointNetV1, device: torch.device, gen: torch.Generator, batch: dict):
     return model(batch["points"].to(device), batch["one_hot"].to(device), generator=gen)
+
+
+def _backfill_holdout(history: list[dict], out_dir: Path, holdout_set: FrustumSet, cfg: TrainConfig,
+                      device: torch.device, loss_weights: LossWeights) -> None:
+    """Give resumed epochs that lack the stopping rule's measure (trained before it existed) their held-out
+    record, from their weights on disk (``epochs/<k>.pt``); epochs without weights keep NaN (never improve)."""
+    key = STOP_MEASURES[cfg.stop_on]
+    for rec in history:
+        if key in rec:
+            continue
+        path = epoch_checkpoint(out_dir, int(rec["epoch"]))
+        if path.is_file():
+            model, _ = load_model(path, cfg.classes, map_location=device)
+            rec.update(_holdout_record(model, holdout_set, cfg, device, loss_weights))
 
 
 def per_rank_samples(cfg: TrainConfig, env: torchutil.DistEnv) -> int:

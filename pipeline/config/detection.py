@@ -36,13 +36,13 @@ class DetectionConfig:
     width: float = field(default=0.25, metadata={"gt": 0, "max": 4})
     n_points: int = field(default=256, metadata={"min": 16})
     m_points: int = field(default=128, metadata={"min": 8})
-    epochs: int = field(default=40, metadata={"min": 1})  # the cap; the stopping rule usually ends sooner
+    epochs: int = field(default=30, metadata={"min": 1})  # the cap; the stopping rule usually ends sooner
     # the GLOBAL batch: under torchrun each rank loads batch_size // world_size, which must stay >= 2 for
     # BatchNorm (pipeline.torchutil.per_rank_batch; the remainder is dropped)
     batch_size: int = field(default=32, metadata={"min": 2})
     lr: float = field(default=1e-3, metadata={"gt": 0})
     lr_decay: float = field(default=0.5, metadata={"gt": 0, "max": 1})
-    decay_every: int = field(default=6, metadata={"min": 1})
+    decay_every: int = field(default=4, metadata={"min": 1})
     min_lr: float = field(default=1e-5, metadata={"min": 0})
     weight_decay: float = field(default=0.0, metadata={"min": 0})
     flip: bool = True
@@ -57,9 +57,11 @@ class DetectionConfig:
     holdout_frames: int = field(default=50, metadata={"min": 0})
     patience: int = field(default=4, metadata={"min": 0})
     min_delta: float = field(default=0.01, metadata={"min": 0, "max": 0.5})
-    min_epochs: int = field(default=6, metadata={"min": 1})
+    min_epochs: int = field(default=8, metadata={"min": 1})
     # the stopping rule reads the held-out curve as a trailing mean over this many epochs
     smooth_epochs: int = field(default=3, metadata={"min": 1})
+    # the held-out measure the rule reads: box_error (1 - share of boxes at the KITTI IoU) or loss
+    stop_on: Literal["box_error", "loss"] = "box_error"
     seeds: tuple[int, ...] = (0, 1, 2)
     seed: int = field(default=0, metadata={"min": 0})
     # auto, cpu, cuda or cuda:N; an explicit cuda:N is kept in a plain run and refused under a multi-rank

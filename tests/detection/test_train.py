@@ -194,7 +194,7 @@ def test_every_train_config_field_is_a_training_key_or_excluded_on_purpose():
 
     from detection.train import TRAIN_KEYS
 
-    excluded = {"epochs", "device", "num_workers", "patience", "min_delta", "min_epochs", "smooth"}
+    excluded = {"epochs", "device", "num_workers", "patience", "min_delta", "min_epochs", "smooth", "stop_on"}
     assert {f.name for f in fields(TrainConfig)} == set(TRAIN_KEYS) | excluded
 
 
@@ -202,7 +202,7 @@ def test_holdout_stops_on_a_plateau_and_keeps_the_best_epoch(tmp_path, rng):
     fs = _labelled_set(rng, f=24)
     held = _labelled_set(np.random.default_rng(5), f=9)
     # min_delta 0.9: only a tenfold drop counts as an improvement, so epoch 0 improves and the next two do not
-    cfg = _tiny(epochs=8, patience=2, min_delta=0.9, class_balance=1.0)
+    cfg = _tiny(epochs=8, patience=2, min_delta=0.9, class_balance=1.0, stop_on="loss")
     r = train(fs, cfg, tmp_path, holdout_set=held)
     assert r.epochs_run == 3 and "has not improved" in r.stop_reason
     losses = [h["holdout_loss"] for h in r.history]
@@ -221,6 +221,7 @@ def test_holdout_stops_on_a_plateau_and_keeps_the_best_epoch(tmp_path, rng):
     assert r.history[r.best_epoch]["holdout_loss"] == pytest.approx(np.mean(per_class), rel=1e-5)
     assert [r.history[r.best_epoch][f"holdout_{c}"] for c in ("Car", "Pedestrian", "Cyclist")] == pytest.approx(
         per_class, rel=1e-5)
+    assert all(0.0 <= h["holdout_box_error"] <= 1.0 for h in r.history)
     # a rerun finds the stopped run and trains nothing more, keeping the same best weights
     r2 = train(fs, cfg, tmp_path, holdout_set=held)
     assert r2.epochs_run == 0 and r2.best_epoch == r.best_epoch
@@ -234,3 +235,32 @@ def test_the_same_command_trains_the_same_detector(tmp_path, rng):
     a, b = train(fs, cfg).model.state_dict(), train(fs, cfg).model.state_dict()
     c = train(fs, _tiny(epochs=2, class_balance=0.5, seed=1)).model.state_dict()
     assert not _differs(a, b) and _differs(a, c)
+
+
+def test_box_accuracy_counts_boxes_at_the_kitti_iou(rng):
+    from detection.model import FPointNetV1
+    from detection.train import BOX_IOU, box_accuracy
+
+    fs = _labelled_set(rng, f=12)
+    model = FPointNetV1(0.25, 64, 32)
+    acc = box_accuracy(model, fs, _tiny())
+    assert set(acc) == {"Car", "Pedestrian", "Cyclist"} and all(0.0 <= v <= 1.0 for v in acc.values())
+    # an untrained network finds (almost) no box at IoU 0.7 / 0.5
+    assert acc["Car"] <= 0.25 and BOX_IOU == {"Car": 0.7, "Pedestrian": 0.5, "Cyclist": 0.5}
+
+
+def test_resumed_epochs_get_the_stopping_measure_from_their_weights(tmp_path, rng):
+    fs, held = _labelled_set(rng, f=24), _labelled_set(np.random.default_rng(5), f=9)
+    r = train(fs, _tiny(epochs=2, stop_on="loss"), tmp_path, holdout_set=held)
+    # pretend the records were written before the box error existed
+    import torch as _t
+
+    state = _t.load(tmp_path / "last.pt", weights_only=True)
+    for h in state["meta"]["history"]:
+        for k in [k for k in h if k.startswith("holdout_box")]:
+            del h[k]
+    _t.save(state, tmp_path / "last.pt")
+    r2 = train(fs, _tiny(epochs=3), tmp_path, holdout_set=held)
+    assert r2.epochs_run == 1 and all("holdout_box_error" in h for h in r2.history)
+    assert [h["holdout_box_error"] for h in r2.history[:2]] == pytest.approx(
+        [h["holdout_box_error"] for h in r.history])
