@@ -1,8 +1,11 @@
-"""Fixtures of the run-command tests: a completion unit that predicts the pseudo depth, the real object frames."""
+"""Fixtures of the run-command tests: a completion unit that predicts the pseudo depth, the real object frames,
+the start of a two-process torchrun command."""
 
 from __future__ import annotations
 
 import shutil
+import socket
+import sys
 
 import pytest
 
@@ -29,3 +32,13 @@ def tree(kitti_samples, tmp_path):
     shutil.copytree(src / "ImageSets", root / "ImageSets")
     shutil.copytree(src / "rgb_detections", root / "rgb_detections")
     return root
+
+
+@pytest.fixture
+def torchrun_two() -> list[str]:
+    """``python -m torch.distributed.run`` with two processes on a free local port, running ``pipeline.cli``."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    return [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_addr", "127.0.0.1",
+            "--master_port", str(port), "-m", "pipeline.cli"]

@@ -4,26 +4,17 @@ from __future__ import annotations
 
 import csv
 import os
-import socket
 import subprocess
-import sys
 
 import pytest
 
 from pipeline.torchutil import load_checkpoint
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.mark.slow
-def test_two_process_gloo_training(depth_tree, tmp_path):
+def test_two_process_gloo_training(depth_tree, tmp_path, torchrun_two):
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_addr", "127.0.0.1",
-           "--master_port", str(free_port()), "-m", "pipeline.cli", "train", "completion", "--data", str(depth_tree),
+    cmd = [*torchrun_two, "train", "completion", "--data", str(depth_tree),
            "--out", str(out), "--name", "ddp", "--set", "completion.width=0.05", "--set", "completion.epochs=2",
            "--set", "completion.crop_h=32", "--set", "completion.crop_w=64", "--set", "completion.top_crop=8",
            "--set", "completion.batch_size=4", "--set", "completion.device=cpu"]

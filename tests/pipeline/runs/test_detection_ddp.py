@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
-import sys
 
 import pytest
 
@@ -13,21 +11,13 @@ from detection.train import read_checkpoint
 from pipeline.runs.detection import detector_name
 
 
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.mark.slow
-def test_two_process_gloo_training_with_a_held_out_frame(tree, tmp_path):
+def test_two_process_gloo_training_with_a_held_out_frame(tree, tmp_path, torchrun_two):
     out = tmp_path / "out"
     # the sample tree's train split is frames 000000 and 000003: 000003 is held out
     sets = {"width": 0.125, "n_points": 64, "m_points": 32, "seeds": "[0]", "holdout_frames": 1, "epochs": 3,
             "patience": 1, "min_epochs": 1, "batch_size": 4, "device": "cpu"}
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_addr", "127.0.0.1",
-           "--master_port", str(_port()), "-m", "pipeline.cli", "train", "detection", "--input", "sparse",
-           "--data", str(tree), "--out", str(out)]
+    cmd = [*torchrun_two, "train", "detection", "--input", "sparse", "--data", str(tree), "--out", str(out)]
     for k, v in sets.items():
         cmd += ["--set", f"detection.{k}={v}"]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
