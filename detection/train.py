@@ -1,7 +1,13 @@
 """Training F-PointNet v1 on in-memory frustum sets: augmentation, class-balanced epochs, Adam with step decay,
 a held-out stopping rule, checkpoints, DDP.
 
-Batch norm: after every epoch the running statistics are recomputed over ``bn_recompute`` training frustums
+Weight averaging: with ``ema_decay`` > 0 an exponential moving average of the weights (decay ``min(ema_decay,
+(1 + t) / (10 + t))`` at step t, a horizon of about three epochs at 0.999) is what every epoch evaluates, keeps
+and exports; the trained weights themselves (``last.pt``, with the optimiser) only resume training. Measured on the
+held-out street: the live weights' box accuracy swung from epoch to epoch (pedestrians 0.75 -> 0.29 between
+epochs 9 and 10 at lr 2.5e-4) with systematic centre biases; the average does not.
+
+Batch norm: after every epoch the running statistics (of the evaluated weights) are recomputed over ``bn_recompute`` training frustums
 (unaugmented, a fixed subset; :func:`pipeline.torchutil.recompute_bn_statistics`), so that the eval-mode network
 of every checkpoint (held-out loss, exported weights) matches its weights.
 
@@ -32,6 +38,7 @@ over ranks, and rank 0 writes the checkpoints.
 
 from __future__ import annotations
 
+import copy
 import functools
 import hashlib
 import logging
@@ -82,6 +89,7 @@ class TrainConfig:
     classes: tuple[str, ...] = DETECT_CLASSES
     class_balance: float = 0.0
     bn_recompute: int = 2048
+    ema_decay: float = 0.999
     patience: int = 0
     min_delta: float = 0.0
     min_epochs: int = 1
@@ -101,7 +109,7 @@ class TrainConfig:
 # ``num_workers`` (kept for the config's sake: batches are cut from memory).
 TRAIN_KEYS = ("width", "n_points", "n_object_points", "batch_size", "lr", "lr_decay", "decay_every", "min_lr",
               "weight_decay", "flip", "shift", "shift_sigma", "shift_max", "dropout", "seed", "classes",
-              "class_balance", "bn_recompute")
+              "class_balance", "bn_recompute", "ema_decay")
 
 
 def frustum_digest(frustums: FrustumSet) -> str:
@@ -392,6 +400,7 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
             if log and rank == 0:
                 log(f"resumed from {ckpt} at epoch {start}")
         holdout = holdout_set is not None and len(holdout_set) > 0
+        kept, ema_steps = _ema_start(model, cfg, ckpt, start, device)
         states: dict[int, dict] = {}  # the weights of the epochs trained in this call
         if start == 0 and ckpt is not None and rank == 0:  # starting over: no epoch of another run may be kept
             for stale in (ckpt.parent / "epochs").glob("*.pt"):
@@ -422,25 +431,30 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
                 opt.zero_grad(set_to_none=True)
                 terms.total.backward()
                 opt.step()
+                if kept is not model:
+                    _ema_update(kept, model, min(cfg.ema_decay, (1 + ema_steps) / (10 + ema_steps)))
+                    ema_steps += 1
                 for k, v in terms.as_floats().items():
                     sums[k] = sums.get(k, 0.0) + v
                 n_batches += 1
             if cfg.bn_recompute:  # precise BN: the eval-mode network matches these weights
                 torchutil.recompute_bn_statistics(
-                    model, (plain.batch(c) for c in batches(bn_idx, per_rank_samples(cfg, env), drop_last=True)),
-                    functools.partial(_forward_batch, model, device,
+                    kept, (plain.batch(c) for c in batches(bn_idx, per_rank_samples(cfg, env), drop_last=True)),
+                    functools.partial(_forward_batch, kept, device,
                                       torch.Generator(device=device).manual_seed(cfg.seed)))
             rec = {k: torchutil.all_reduce_mean(v / max(1, n_batches), device) for k, v in sums.items()}
             rec.update(epoch=epoch, lr=cfg.lr_at(epoch), seconds=time.perf_counter() - t0, batches=n_batches,
                        frustums_per_s=n_batches * per_rank_samples(cfg, env) * world / max(time.perf_counter() - t0, 1e-9))
             if holdout:
-                rec.update(_holdout_record(model, holdout_set, cfg, device, loss_weights))
+                rec.update(_holdout_record(kept, holdout_set, cfg, device, loss_weights))
             history.append(rec)
             decision = _stop(history, cfg, holdout)
-            states[epoch] = {k: v.detach().clone() for k, v in model.state_dict().items()}
+            states[epoch] = {k: v.detach().clone() for k, v in kept.state_dict().items()}
             if rank == 0:
                 if ckpt is not None:
-                    save_checkpoint(epoch_checkpoint(ckpt.parent, epoch), model, None, epoch, cfg, history, data=data)
+                    save_checkpoint(epoch_checkpoint(ckpt.parent, epoch), kept, None, epoch, cfg, history, data=data)
+                    if kept is not model:
+                        torchutil.save_checkpoint(ckpt.parent / "ema.pt", kept, {"epoch": epoch, "steps": ema_steps})
                     save_checkpoint(ckpt, model, opt, epoch, cfg, history, data=data)
                 if log:
                     held = (f", held-out loss {rec['holdout_loss']:.4f}, box error {rec['holdout_box_error']:.4f}"
@@ -452,18 +466,44 @@ def train(train_set: FrustumSet, cfg: TrainConfig, out_dir: Optional[os.PathLike
         if log and rank == 0 and decision.reason:
             log(f"stopped: {decision.reason}")
         best = decision.best_epoch
-        if holdout and best is not None and best != len(history) - 1:
+        if best is not None and (best != len(history) - 1 or best not in states):
             if best in states:
-                model.load_state_dict(states[best])
+                kept.load_state_dict(states[best])
             elif ckpt is not None and epoch_checkpoint(ckpt.parent, best).is_file():
-                model.load_state_dict(read_checkpoint(epoch_checkpoint(ckpt.parent, best), device)["model"])
-            else:
+                kept.load_state_dict(read_checkpoint(epoch_checkpoint(ckpt.parent, best), device)["model"])
+            elif holdout or kept is not model:
                 raise DataError(f"the kept epoch {best}'s weights are gone (rerun the training from scratch)",
                                 epoch_checkpoint(ckpt.parent, best) if ckpt is not None else None)
-        return TrainResult(model.eval(), epochs_run, history, ckpt, data, decision.best_epoch, decision.reason)
+        return TrainResult(kept.eval(), epochs_run, history, ckpt, data, decision.best_epoch, decision.reason)
     finally:
         if started_pg:
             torchutil.shutdown_distributed()
+
+
+def _ema_start(model: FPointNetV1, cfg: TrainConfig, ckpt: Optional[Path], start: int, device: torch.device
+               ) -> tuple[FPointNetV1, int]:
+    """The weights an epoch evaluates and keeps, and the averaging step count: ``model`` itself without
+    averaging; else its moving average, resumed from ``ema.pt`` when that belongs to the epoch before ``start``."""
+    if cfg.ema_decay <= 0:
+        return model, 0
+    ema = copy.deepcopy(model)
+    for p in ema.parameters():
+        p.requires_grad_(False)
+    path = ckpt.parent / "ema.pt" if ckpt is not None else None
+    if start > 0 and path is not None and path.is_file():
+        state = torchutil.load_checkpoint(path, device)
+        if int(state["meta"].get("epoch", -1)) == start - 1:
+            torchutil.load_state_strict(ema, state, path)
+            return ema, int(state["meta"].get("steps", 0))
+        _log.info("%s belongs to another epoch: the average starts again from the resumed weights", path)
+    return ema, 0
+
+
+@torch.no_grad()
+def _ema_update(ema: torch.nn.Module, model: torch.nn.Module, decay: float) -> None:
+    """ema = decay * ema + (1 - decay) * model, parameter by parameter (BN statistics are recomputed per epoch)."""
+    for pe, p in zip(ema.parameters(), model.parameters()):
+        pe.mul_(decay).add_(p.detach(), alpha=1.0 - decay)
 
 
 def _forward_batch(model: FPointNetV1, device: torch.device, gen: torch.Generator, batch: dict):

@@ -86,14 +86,22 @@ def test_training_checkpoints_and_resume(tmp_path, rng):
     meta = read_checkpoint(tmp_path / "last.pt")["meta"]  # torch.load(weights_only=True) inside
     assert meta["epoch"] == 1 and meta["classes"] == ["Car", "Pedestrian", "Cyclist"]
     assert meta["model_config"]["width"] == 0.25
-    model, _ = load_model(tmp_path / "last.pt")
+    # the returned model is the moving average of the weights (epochs/001.pt), last.pt the trained weights
+    model, _ = load_model(tmp_path / "epochs" / "001.pt")
     assert not model.training
     for k, v in model.state_dict().items():
         torch.testing.assert_close(v, r.model.state_dict()[k])
+    live = read_checkpoint(tmp_path / "last.pt")["model"]
+    assert any(not torch.equal(live[k], v) for k, v in model.state_dict().items() if v.is_floating_point())
+    from pipeline.torchutil import load_checkpoint
+
+    assert load_checkpoint(tmp_path / "ema.pt")["meta"] == {"epoch": 1, "steps": 6}  # 24 frustums / 8, 2 epochs
     r2 = train(fs, TrainConfig(width=0.25, n_points=64, n_object_points=32, epochs=3, batch_size=8,
                                decay_every=1), tmp_path)
     assert r2.epochs_run == 1 and [h["epoch"] for h in r2.history] == [0, 1, 2]
     assert r2.history[0] == r.history[0]
+    # the average resumed with the training (its step count goes on), not started again from the live weights
+    assert load_checkpoint(tmp_path / "ema.pt")["meta"] == {"epoch": 2, "steps": 9}
 
 
 def test_bad_checkpoints_and_inputs(tmp_path, rng):
