@@ -97,6 +97,15 @@ def ap_block(result) -> APBlock:
     return APBlock({c: ClassAP(triple(c, "3d"), triple(c, "bev"), triple(c, "2d")) for c in CLASSES})
 
 
+def _mean_std(values: Sequence[Optional[float]]) -> tuple[Optional[float], Optional[float]]:
+    """Mean and sample std (ddof 1; 0 for one value) of ``values``; (None, None) if any is None or none given."""
+    vals = [v for v in values if v is not None]
+    if not vals or len(vals) != len(values):
+        return None, None
+    m = sum(vals) / len(vals)
+    return m, (math.sqrt(sum((v - m) ** 2 for v in vals) / (len(vals) - 1)) if len(vals) > 1 else 0.0)
+
+
 @dataclass(frozen=True)
 class SeededAP:
     """AP of one input's detectors, one :class:`APBlock` per training seed, on one set of frustums.
@@ -119,18 +128,10 @@ class SeededAP:
         return [r[cls].metric(metric) for r in self.runs]
 
     def mean(self, cls: str, metric: str) -> Triple:
-        cols = list(zip(*self.values(cls, metric)))
-        return tuple(None if any(v is None for v in c) else float(sum(c) / len(c)) for c in cols)  # type: ignore
+        return tuple(_mean_std(c)[0] for c in zip(*self.values(cls, metric)))  # type: ignore[return-value]
 
     def std(self, cls: str, metric: str) -> Triple:
-        out = []
-        for c in zip(*self.values(cls, metric)):
-            if any(v is None for v in c):
-                out.append(None)
-                continue
-            m = sum(c) / len(c)
-            out.append(math.sqrt(sum((v - m) ** 2 for v in c) / (len(c) - 1)) if len(c) > 1 else 0.0)
-        return tuple(out)  # type: ignore[return-value]
+        return tuple(_mean_std(c)[1] for c in zip(*self.values(cls, metric)))  # type: ignore[return-value]
 
     def to_json(self) -> dict[str, dict[str, list[Optional[float]]]]:
         """``{class: {"3d": mean [e, m, h], "3d_std": [..], "bev": .., "bev_std": .., "2d": .., "2d_std": ..}}``."""
@@ -284,14 +285,6 @@ def paper_claims(deltas: Mapping[str, Mapping[str, Any]], pp_vs_dense: Optional[
 
 
 # ----------------------------------------------------------------------------------------- worlds
-def _mean_std(values: Sequence[Optional[float]]) -> tuple[Optional[float], Optional[float]]:
-    vals = [v for v in values if v is not None]
-    if not vals or len(vals) != len(values):
-        return None, None
-    m = sum(vals) / len(vals)
-    return m, (math.sqrt(sum((v - m) ** 2 for v in vals) / (len(vals) - 1)) if len(vals) > 1 else 0.0)
-
-
 def world_spread(summaries: Mapping[str, Mapping[str, Any]], unseen: Sequence[str]) -> dict:
     """Moderate AP_3D (seed mean) of each input and class on several worlds' val splits, and its mean and sample
     std over the ``unseen`` worlds (worlds no detector trained on); the same for the 2D detections' AP_2D and for
