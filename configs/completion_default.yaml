@@ -1,6 +1,6 @@
-# The embedded default's completion model, sized for 2 CPU cores (about 2.5 h there): a DCU at width 0.25
+# The embedded default's completion model, sized for 2 CPU cores (about 2.8 h there): a DCU at width 0.25
 # (3.0 M parameters) on 256x128 crops below the top 100 rows, two crops per frame and epoch, batch 4, Adam 1e-3
-# for 14 epochs, then halved every 4, 34 epochs. The last train drive (50 frames) is held out: the learning
+# for 14 epochs, then halved every 4, 30 epochs. The last train drive (50 frames) is held out: the learning
 # curve (RMSE / MAE on 8 of its frames after every epoch) is measured there, never on val. Everything else as
 # the paper. Why these values: pipeline/weights/README.md. The shipped pipeline/weights/completion_default.pt
 # was produced with:
@@ -23,7 +23,7 @@ completion:
   top_crop: 100
   crops_per_frame: 2
   batch_size: 4
-  epochs: 34
+  epochs: 30
   lr: 0.001
   lr_hold_epochs: 14
   lr_step_epochs: 4

@@ -48,7 +48,8 @@ class DataSource:
 
 def resolve_data(data: Optional[str], kind: LayoutKind, preset: str = "default", seed: int = 0,
                  workers: int = 1) -> DataSource:
-    """The ``kind`` layout folder for ``--data`` (None: the embedded world, rendered if absent)."""
+    """The ``kind`` layout folder for ``--data`` (None: the embedded world; the part holding ``kind`` is rendered
+    if absent)."""
     if data is not None and data != EMBEDDED:
         root = find_layout(Path(data), kind)
         label = f"KITTI-layout data at {Path(data).resolve()}"
@@ -58,5 +59,7 @@ def resolve_data(data: Optional[str], kind: LayoutKind, preset: str = "default",
         return DataSource(root, label)
     from pipeline.synth import ensure_world
 
-    world = ensure_world(embedded_root(preset, seed), preset=preset, seed=seed, workers=workers)
+    # the part of the world this layout lives in: a detection run does not render the odometry sequences
+    part = "odometry" if kind == "odometry" else "object"
+    world = ensure_world(embedded_root(preset, seed), preset=preset, seed=seed, workers=workers, parts=(part,))
     return DataSource(find_layout(world, kind), f"synthetic world (preset {preset}, seed {seed})")

@@ -21,6 +21,9 @@ def register(groups) -> None:
     p.add_argument("--trajectory", type=Path, default=None, metavar="FILE",
                    help="KITTI pose file whose first frames sequence 00 follows (e.g. poses/00.txt)")
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--parts", default="object,odometry", metavar="LIST",
+                   help="what to render: object (object/ and depth_completion/, the drives), odometry (the "
+                   "sequences), or both (default %(default)s); a part added later joins the finished tree")
     p.add_argument("--force", action="store_true", help="re-render even if OUT holds a finished tree")
     p.set_defaults(func=run)
 
@@ -29,11 +32,13 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.synth import render_world
 
     res = render_world(args.out, preset=args.preset, seed=args.seed, trajectory=args.trajectory,
-                       workers=args.workers, force=args.force)
-    st = res.stats
+                       workers=args.workers, force=args.force, parts=args.parts)
+    st, c = res.stats, res.counts
     what = "up to date" if res.reused else f"rendered in {res.seconds:.1f} s"
-    print(f"{res.root}: synthetic world {what}: {res.counts['object_train']} + {res.counts['object_val']} object "
-          f"frames, {res.counts['odometry_sequences']} sequences ({res.counts['odometry_frames']} frames)")
+    held = [f"{c['object_train']} + {c['object_val']} object frames"] if "object_train" in c else []
+    if "odometry_frames" in c:
+        held.append(f"{c['odometry_sequences']} sequences ({c['odometry_frames']} frames)")
+    print(f"{res.root}: synthetic world {what}: {', '.join(held)}")
     if st.get("points"):
         print(f"  points per scan {st['points']['mean']:.0f}, sparse density {100 * st['sparse_density']['mean']:.2f} %, "
               f"ground truth {100 * st['groundtruth_density']['mean']:.2f} %, "

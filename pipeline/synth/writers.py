@@ -14,6 +14,11 @@ Object frame ``NNNNNN`` of drive d is the depth-completion frame d / k (k counte
 drive, so the first is ``gt_window``: the scans before it feed its ground truth, as KITTI's drives start at
 0000000005); object train / val are the depth-completion train / val drives. Everything is written into ``OUT.partial`` and renamed to ``OUT`` when complete; each
 finished work unit leaves a record, so a killed run resumes where it stopped, and never looks finished.
+
+A tree has two parts (:data:`PARTS`): ``object`` (the drives: ``object/`` and ``depth_completion/``) and
+``odometry`` (the sequences). ``render_world(..., parts=("object",))`` renders one; a later call for the other
+renders it apart and moves it into the finished tree, whose manifest lists the parts it holds. The files of a
+part do not depend on whether the other was rendered, or when: every unit draws from the request alone.
 """
 
 from __future__ import annotations
@@ -100,6 +105,32 @@ class Job:
         return self.stop - self.start
 
 
+PARTS = {"object": "drive", "odometry": "sequence"}
+"""The parts of a tree and the kind of work unit that renders each."""
+PART_DIRS = {"object": ("object", "depth_completion"), "odometry": ("odometry",)}
+"""The top-level folders each part writes."""
+
+
+def check_parts(parts) -> tuple[str, ...]:
+    """``parts`` as a tuple in :data:`PARTS` order (None: all); DataError naming an unknown part."""
+    if parts is None:
+        return tuple(PARTS)
+    if isinstance(parts, str):
+        parts = [p for p in parts.split(",") if p]
+    unknown = [p for p in parts if p not in PARTS]
+    if unknown or not parts:
+        raise DataError(f"unknown synthetic-world part {unknown[0] if unknown else '(none given)'!r}: "
+                        f"choose from {', '.join(PARTS)}")
+    return tuple(p for p in PARTS if p in parts)
+
+
+def manifest_parts(man: Optional[dict]) -> tuple[str, ...]:
+    """The parts a finished tree's manifest says it holds (trees from before parts hold all of them)."""
+    if man is None or man.get("status") != "complete":
+        return ()
+    return tuple(man.get("parts", list(PARTS)))
+
+
 TAIL_PIECES = 5
 """The last ``chunk_frames`` frames of each sequence are cut into this many units, so that the units handed out
 last are short and the workers finish together (culled as one block, so the pixels do not depend on the cut)."""
@@ -109,9 +140,9 @@ def _chunks(start: int, stop: int, size: int) -> list[tuple[int, int]]:
     return [(a, min(a + size, stop)) for a in range(start, stop, max(size, 1))]
 
 
-def plan_jobs(preset: SynthPreset) -> list[Job]:
-    """Work units: one per drive, sequences in chunks of ``chunk_frames`` (the last one cut into
-    :data:`TAIL_PIECES`); the longest first."""
+def plan_jobs(preset: SynthPreset, parts: Optional[tuple[str, ...]] = None) -> list[Job]:
+    """Work units of ``parts`` (default all): one per drive, sequences in chunks of ``chunk_frames`` (the last
+    one cut into :data:`TAIL_PIECES`); the longest first."""
     c = preset.chunk_frames
     jobs = []
     for q in range(preset.odometry_sequences):
@@ -121,7 +152,8 @@ def plan_jobs(preset: SynthPreset) -> list[Job]:
         jobs += [Job("sequence", q, a, b, (tail, n)) for a, b in _chunks(tail, n, -(-(n - tail) // TAIL_PIECES))]
     w = preset.gt_window
     jobs += [Job("drive", d, w, w + preset.frames_per_drive) for d in range(preset.train_drives + preset.val_drives)]
-    return sorted(jobs, key=lambda j: -j.frames * (1.5 if j.kind == "drive" else 1.0))
+    kinds = {PARTS[p] for p in check_parts(parts)}
+    return sorted((j for j in jobs if j.kind in kinds), key=lambda j: -j.frames * (1.5 if j.kind == "drive" else 1.0))
 
 
 def object_id(preset: SynthPreset, drive: int, frame: int) -> str:
@@ -261,48 +293,78 @@ def _summary(values: list[float]) -> dict:
     return {"mean": float(a.mean()), "min": float(a.min()), "max": float(a.max())}
 
 
-def _finish(req: Request, root: Path, records: list[dict], rig: Rig) -> dict:
+def _finish(req: Request, root: Path, records: list[dict], rig: Rig, parts: tuple[str, ...]) -> dict:
+    """Write the per-tree files of ``parts`` (split lists, 2D detections, figure; calibration, times, poses)
+    into ``root`` and return their counts and statistics."""
     preset = req.preset
-    obj_recs = sorted((r for r in records if "oid" in r), key=lambda r: r["oid"])
-    seq_recs = [r for r in records if "seq" in r]
-    sets = root / "object" / "ImageSets"
-    for split in ("train", "val"):
-        ids = [r["oid"] for r in obj_recs if r["split"] == split]
-        write_text_atomic(sets / f"{split}.txt", "".join(i + "\n" for i in ids))
-    rows = [(r["oid"], d) for r in obj_recs if r["split"] == "val" for d in r["detections"]]
-    dets = kfiles.RgbDetections(
-        frame_ids=np.array([int(o) for o, _ in rows], np.int64), classes=np.array([d[0] for _, d in rows], "<U16"),
-        scores=np.array([d[1] for _, d in rows], np.float64), boxes=np.array([d[2] for _, d in rows]).reshape(-1, 4),
-        paths=np.array([f"{DETECTION_PREFIX}/{o}.png" for o, _ in rows], dtype=object))
-    kfiles.write_rgb_detections(root / "object" / "rgb_detections" / "rgb_detection_val.txt", dets)
-    for q in range(preset.odometry_sequences):
-        setup = sequence_setup(req.seed, q, preset.sequence_frames(q), req.sensors.camera_height_m,
-                               req.trajectory if q == 0 else None)
-        seq = root / "odometry" / "sequences" / f"{q:02d}"
-        kcalib.write_odometry_calib(seq / "calib.txt", rig.calib)
-        kfiles.write_times(seq / "times.txt", setup.times)
-        kfiles.write_poses(root / "odometry" / "poses" / f"{q:02d}.txt", relative_poses(setup.poses))
-    counts = {"object_train": sum(r["split"] == "train" for r in obj_recs),
-              "object_val": sum(r["split"] == "val" for r in obj_recs),
-              "odometry_sequences": preset.odometry_sequences, "odometry_frames": len(seq_recs),
-              "labels": int(sum(r["objects"] for r in obj_recs)), "dontcare": int(sum(r["dontcare"] for r in obj_recs)),
-              "detections": len(dets)}
-    stats = {k: _summary([r[k] for r in obj_recs]) for k in
-             ("points", "sparse_density", "groundtruth_density", "dense_density", "penetration_share",
-              "groundtruth_penetration_share")}
-    stats["odometry_points"] = _summary([r["points"] for r in seq_recs])
-    write_text_atomic(root / "SYNTHETIC.md", _readme(req, counts, stats))
-    if obj_recs:
-        from pipeline.synth.figure import write_figure
+    counts: dict = {}
+    stats: dict = {}
+    if "object" in parts:
+        obj_recs = sorted((r for r in records if "oid" in r), key=lambda r: r["oid"])
+        sets = root / "object" / "ImageSets"
+        for split in ("train", "val"):
+            ids = [r["oid"] for r in obj_recs if r["split"] == split]
+            write_text_atomic(sets / f"{split}.txt", "".join(i + "\n" for i in ids))
+        rows = [(r["oid"], d) for r in obj_recs if r["split"] == "val" for d in r["detections"]]
+        dets = kfiles.RgbDetections(
+            frame_ids=np.array([int(o) for o, _ in rows], np.int64),
+            classes=np.array([d[0] for _, d in rows], "<U16"), scores=np.array([d[1] for _, d in rows], np.float64),
+            boxes=np.array([d[2] for _, d in rows]).reshape(-1, 4),
+            paths=np.array([f"{DETECTION_PREFIX}/{o}.png" for o, _ in rows], dtype=object))
+        kfiles.write_rgb_detections(root / "object" / "rgb_detections" / "rgb_detection_val.txt", dets)
+        counts.update(object_train=sum(r["split"] == "train" for r in obj_recs),
+                      object_val=sum(r["split"] == "val" for r in obj_recs),
+                      labels=int(sum(r["objects"] for r in obj_recs)),
+                      dontcare=int(sum(r["dontcare"] for r in obj_recs)), detections=len(dets))
+        stats.update({k: _summary([r[k] for r in obj_recs]) for k in
+                      ("points", "sparse_density", "groundtruth_density", "dense_density", "penetration_share",
+                       "groundtruth_penetration_share")})
+        if obj_recs:
+            from pipeline.synth.figure import write_figure
 
-        val = [r for r in obj_recs if r["split"] == "val"] or obj_recs
-        write_figure(root, val[0]["oid"], val[0]["drive"], val[0]["frame"], val[0]["split"])
+            val = [r for r in obj_recs if r["split"] == "val"] or obj_recs
+            write_figure(root, val[0]["oid"], val[0]["drive"], val[0]["frame"], val[0]["split"])
+    if "odometry" in parts:
+        seq_recs = [r for r in records if "seq" in r]
+        for q in range(preset.odometry_sequences):
+            setup = sequence_setup(req.seed, q, preset.sequence_frames(q), req.sensors.camera_height_m,
+                                   req.trajectory if q == 0 else None)
+            seq = root / "odometry" / "sequences" / f"{q:02d}"
+            kcalib.write_odometry_calib(seq / "calib.txt", rig.calib)
+            kfiles.write_times(seq / "times.txt", setup.times)
+            kfiles.write_poses(root / "odometry" / "poses" / f"{q:02d}.txt", relative_poses(setup.poses))
+        counts.update(odometry_sequences=preset.odometry_sequences, odometry_frames=len(seq_recs))
+        stats["odometry_points"] = _summary([r["points"] for r in seq_recs])
     return {"counts": counts, "stats": stats}
 
 
 def _readme(req: Request, counts: dict, stats: dict) -> str:
     traj = f"sequence 00 follows the ground-plane track of `{Path(req.trajectory).name}` (height, pitch and roll " \
            "flattened: the world is flat); " if req.trajectory else ""
+    later = "not rendered yet: the first command that reads it renders it (or `pipeline data synth --parts {}`)"
+    if "object_train" in counts:
+        obj = f"""- `object/`: {counts['object_train']} train and {counts['object_val']} val frames with labels computed from the
+  geometry. `rgb_detections/rgb_detection_val.txt` is **SIMULATED** detector output (ground-truth boxes with
+  jitter, misses, false positives and scores), not the output of any detector.
+- `depth_completion/`: the same frames; `proj_depth/velodyne_raw` is the projected scan, `groundtruth` is
+  accumulated from {2 * req.preset.gt_window + 1} scans and kept only where it agrees with the camera's
+  ray-cast depth, `dense` is the fully dense ray-cast depth (KITTI has none).
+"""
+    else:
+        obj = f"- `object/`, `depth_completion/`: {later.format('object')}.\n"
+    if "odometry_frames" in counts:
+        odo = f"""- `odometry/`: {counts['odometry_sequences']} sequences, {counts['odometry_frames']} frames in all, 10 Hz;
+  {traj}poses are camera-0 poses in the first frame.
+"""
+    else:
+        odo = f"- `odometry/`: {later.format('odometry')}.\n"
+    if stats.get("points"):
+        odo += f"""
+Measured on this tree: points per scan {stats['points'].get('mean', 0):.0f}, sparse density
+{100 * stats['sparse_density'].get('mean', 0):.2f} %, semi-dense ground truth
+{100 * stats['groundtruth_density'].get('mean', 0):.2f} %, sparse pixels more than 1 m behind the dense truth
+(penetration) {100 * stats['penetration_share'].get('mean', 0):.2f} %.
+"""
     return f"""# Synthetic KITTI-layout data (not KITTI)
 
 Rendered by `pipeline data synth` (preset `{req.preset.name}`, seed {req.seed}): a procedural street world,
@@ -310,32 +372,21 @@ ray-cast with open3d's RaycastingScene into the files KITTI ships. The sensors a
 calibration (`{DEFAULT_SENSORS.name}`, copied from KITTI object frame 000001): cameras P2 / P3 at 1242 x 375
 and a Velodyne HDL-64E pattern (64 beams, +2 to -24.8 deg, 10 Hz).
 
-- `object/`: {counts['object_train']} train and {counts['object_val']} val frames with labels computed from the
-  geometry. `rgb_detections/rgb_detection_val.txt` is **SIMULATED** detector output (ground-truth boxes with
-  jitter, misses, false positives and scores), not the output of any detector.
-- `depth_completion/`: the same frames; `proj_depth/velodyne_raw` is the projected scan, `groundtruth` is
-  accumulated from {2 * req.preset.gt_window + 1} scans and kept only where it agrees with the camera's
-  ray-cast depth, `dense` is the fully dense ray-cast depth (KITTI has none).
-- `odometry/`: {counts['odometry_sequences']} sequences, {counts['odometry_frames']} frames in all, 10 Hz;
-  {traj}poses are camera-0 poses in the first frame.
-
-Measured on this tree: points per scan {stats['points'].get('mean', 0):.0f}, sparse density
-{100 * stats['sparse_density'].get('mean', 0):.2f} %, semi-dense ground truth
-{100 * stats['groundtruth_density'].get('mean', 0):.2f} %, sparse pixels more than 1 m behind the dense truth
-(penetration) {100 * stats['penetration_share'].get('mean', 0):.2f} %.
-"""
+{obj}{odo}"""
 
 
 def render_world(out: Path, preset: str | SynthPreset = "default", seed: int = 0, trajectory: Optional[Path] = None,
                  workers: int = 1, force: bool = False, progress: bool = True,
-                 sensors: Optional[SensorConfig] = None) -> SynthResult:
-    """Render the synthetic world into ``out`` (see the module docstring); reuse it if already complete."""
+                 sensors: Optional[SensorConfig] = None, parts=None) -> SynthResult:
+    """Render the synthetic world's ``parts`` (default all, :data:`PARTS`) into ``out`` (module docstring);
+    reuse what is already complete, and add a missing part to a finished tree of the same request."""
     t0 = time.perf_counter()
     out = Path(out)
     pre = get_preset(preset) if isinstance(preset, str) else preset
+    want = check_parts(parts)
     if workers < 1:
         raise DataError(f"--workers must be >= 1, got {workers}")
-    if trajectory is not None:
+    if trajectory is not None and "odometry" in want:
         if not Path(trajectory).is_file():
             raise DataError("trajectory file not found", trajectory)
         if pre.odometry_sequences:
@@ -344,26 +395,46 @@ def render_world(out: Path, preset: str | SynthPreset = "default", seed: int = 0
                   sensors or load_sensors())
     ident = req.identity()
     man = _read_manifest(out)
-    if man is not None and man.get("status") == "complete" and man.get("identity") == ident and not force:
+    have = manifest_parts(man) if man is not None and man.get("identity") == ident and not force else ()
+    missing = tuple(p for p in want if p not in have)
+    if not missing:
         return SynthResult(out, man["counts"], man["stats"], time.perf_counter() - t0, reused=True)
-    if out.exists() and not force and any(out.iterdir()):
+    if not have and out.exists() and not force and any(out.iterdir()):
         raise DataError("output folder exists and holds something else (another preset, seed or version, or "
                         "not a synthetic tree); remove it or pass --force", out)
     partial = out.with_name(out.name + ".partial")
     # the units are one per-frame stage over the partial tree: another request clears it, a killed render resumes
     task = UnitTask(req, str(partial))
     stage = FrameStage("synth-units", partial, settings=ident, code=f"{__version__}+synth{SYNTH_VERSION}")
-    jobs = plan_jobs(pre)
+    jobs = plan_jobs(pre, missing)
     res = stage.run(task, jobs, key=task.key, inputs=task.inputs, workers=workers, desc="synth", progress=progress,
                     size=lambda j: j.frames)
     records = [r for j in jobs for r in res.records[j.name]]
     rig = Rig(req.sensors)
-    summary = _finish(req, partial, records, rig)
+    summary = _finish(req, partial, records, rig, missing)
+    if have:  # earlier parts' counts and statistics, then this part's
+        summary = {k: {**man[k], **summary[k]} for k in ("counts", "stats")}
+    held = [p for p in PARTS if p in have or p in missing]
+    write_text_atomic(partial / "SYNTHETIC.md", _readme(req, summary["counts"], summary["stats"]))
     shutil.rmtree(partial / FRAME_RECORDS)
     for name in (STAGE_IDENTITY, STAGE_MANIFEST):
         (partial / name).unlink()
-    write_text_atomic(partial / MANIFEST, json.dumps({"status": "complete", "identity": ident, **summary},
-                                                     indent=2, sort_keys=True) + "\n")
+    manifest = json.dumps({"status": "complete", "identity": ident, "parts": held, **summary}, indent=2,
+                          sort_keys=True) + "\n"
+    if have:  # move the new part's folders into the finished tree, then list the part in its manifest
+        for part in missing:
+            for sub in PART_DIRS[part]:
+                if (out / sub).exists():  # left by a run killed between this move and the manifest
+                    shutil.rmtree(out / sub)
+                if (partial / sub).exists():
+                    os.replace(partial / sub, out / sub)
+        if "object" in missing and (partial / "figure.png").exists():
+            os.replace(partial / "figure.png", out / "figure.png")
+        os.replace(partial / "SYNTHETIC.md", out / "SYNTHETIC.md")
+        write_text_atomic(out / MANIFEST, manifest)
+        shutil.rmtree(partial)
+        return SynthResult(out, summary["counts"], summary["stats"], time.perf_counter() - t0)
+    write_text_atomic(partial / MANIFEST, manifest)
     if out.exists():
         old = out.with_name(out.name + f".old-{os.getpid()}")
         os.replace(out, old)
@@ -375,6 +446,7 @@ def render_world(out: Path, preset: str | SynthPreset = "default", seed: int = 0
     return SynthResult(out, summary["counts"], summary["stats"], time.perf_counter() - t0)
 
 
-def ensure_world(root: Path, preset: str = "default", seed: int = 0, workers: int = 1) -> Path:
-    """The synthetic world at ``root``, rendered first if it is not there (or not complete) yet."""
-    return render_world(Path(root), preset=preset, seed=seed, workers=workers).root
+def ensure_world(root: Path, preset: str = "default", seed: int = 0, workers: int = 1, parts=None) -> Path:
+    """The synthetic world at ``root`` holding ``parts`` (default all), rendering what is not there yet."""
+    return render_world(Path(root), preset=preset, seed=seed, workers=workers, parts=parts).root
+

@@ -272,3 +272,38 @@ def test_figure_next_to_the_data(tiny_root):
     info = kfiles.read_png_info(tiny_root / "figure.png")
     assert (info.width, info.height) == (W, 4 * (H + 28))
     assert "SIMULATED" in (tiny_root / "SYNTHETIC.md").read_text()
+
+
+MICRO = SynthPreset("micro", train_drives=1, val_drives=1, frames_per_drive=1, odometry_sequences=1,
+                    odometry_frames=2, gt_window=1, chunk_frames=2)
+
+
+def _all_hashes(root: Path) -> dict[str, str]:
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.slow
+def test_parts_rendered_apart_equal_the_whole_tree(tmp_path):
+    """The drives first (what a detection run renders), the sequences later (a SLAM run): the same files, byte
+    for byte, as one render of both, with the same manifest; nothing is rendered twice."""
+    whole = render_world(tmp_path / "whole", preset=MICRO, seed=1, progress=False)
+    apart = tmp_path / "apart"
+    first = render_world(apart, preset=MICRO, seed=1, parts=("object",), progress=False)
+    assert not (apart / "odometry").exists() and (apart / "object" / "ImageSets" / "val.txt").is_file()
+    assert json.loads((apart / MANIFEST).read_text())["parts"] == ["object"]
+    assert first.counts["object_val"] == 1 and "odometry_frames" not in first.counts
+    assert "not rendered yet" in (apart / "SYNTHETIC.md").read_text()
+    assert render_world(apart, preset=MICRO, seed=1, parts="object", progress=False).reused
+    second = render_world(apart, preset=MICRO, seed=1, parts=("odometry",), progress=False)
+    assert not second.reused and not apart.with_name("apart.partial").exists()
+    assert second.counts == whole.counts and second.stats == whole.stats
+    assert _all_hashes(apart) == _all_hashes(tmp_path / "whole")
+    assert render_world(apart, preset=MICRO, seed=1, progress=False).reused
+
+
+def test_unknown_part_is_refused_by_name(tmp_path):
+    with pytest.raises(DataError, match="'lidar'"):
+        render_world(tmp_path / "w", preset=MICRO, seed=1, parts="object,lidar", progress=False)
+    assert writers.check_parts("odometry,object") == ("object", "odometry")
+    assert {j.kind for j in writers.plan_jobs(get_preset("default"), ("odometry",))} == {"sequence"}
