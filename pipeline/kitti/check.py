@@ -23,13 +23,15 @@ T = TypeVar("T")
 
 @dataclass
 class CheckReport:
-    """What ``check_tree`` found: the layout, counts by name, problems as (path, message), and notes."""
+    """What a check found: the layout, counts by name, problems as (path, message), and notes; ``dataset``
+    names the layout's family in the first line (``pipeline.nyu.check`` reports NYUv2 layouts with it)."""
 
     root: Path
     kind: str
     counts: dict[str, int] = field(default_factory=dict)
     problems: list[tuple[str, str]] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    dataset: str = "KITTI"
 
     @property
     def ok(self) -> bool:
@@ -47,7 +49,7 @@ class CheckReport:
             return None
 
     def lines(self) -> list[str]:
-        out = [f"{self.root}: KITTI {self.kind.replace('_', '-')} layout"]
+        out = [f"{self.root}: {self.dataset} {self.kind.replace('_', '-')} layout"]
         out += [f"  {k}: {v}" for k, v in self.counts.items()]
         out += [f"  note: {n}" for n in self.notes]
         out += [f"{p}: {m}" for p, m in self.problems]
