@@ -3,7 +3,9 @@
 A preset says how much is rendered (object / depth-completion drives, odometry sequences); the sensor rig
 (:class:`SensorConfig`) comes from ``configs/sensors/kitti_000001_calib.yaml``, a real KITTI calibration copied
 as numbers, and the Velodyne HDL-64E pattern. Also the names the world is written under: its folder
-(:func:`embedded_root`) and its depth-completion drives (:func:`drive_name`).
+(:func:`embedded_root`) and its depth-completion drives (:func:`drive_name`). The indoor world's presets
+(:class:`IndoorPreset`, rooms and frames in Ma's NYUv2 layout) sit beside the street presets, under their own
+names; ``embedded_root("indoor", seed)`` is its folder.
 """
 
 from __future__ import annotations
@@ -150,6 +152,43 @@ def get_preset(name: str) -> SynthPreset:
     if name not in PRESETS:
         raise ConfigError(f"unknown synth preset {name!r} (known: {', '.join(PRESETS)})", "preset")
     return PRESETS[name]
+
+
+@dataclass(frozen=True)
+class IndoorPreset:
+    """How much the indoor world (``pipeline data synth --preset indoor``) renders: ``train_rooms`` and
+    ``val_rooms`` rooms (a room is in one split only), each seen in ``frames_per_room`` frames of a short walk,
+    written in Ma's NYUv2 layout (:mod:`pipeline.synth.indoor_writers`)."""
+
+    name: str
+    train_rooms: int = field(metadata={"min": 1})
+    val_rooms: int = field(metadata={"min": 1})
+    frames_per_room: int = field(metadata={"min": 1})
+
+    @property
+    def train_frames(self) -> int:
+        return self.train_rooms * self.frames_per_room
+
+    @property
+    def val_frames(self) -> int:
+        return self.val_rooms * self.frames_per_room
+
+
+INDOOR_PRESETS: dict[str, IndoorPreset] = {
+    # as many frames as NYUv2's labelled set (1449), split about 2:1 as the paper splits it: 107 rooms (963
+    # frames) to train on, 54 others (486) to validate on. Measured on the 2-core development machine: a room's
+    # unit (render, h5 write, statistics) costs 0.26 CPU-s a frame; 12 rooms (108 frames) with --workers 2 took
+    # 41.5 s (0.38 s a frame) while a completion training held 1.6 of the 2 cores, so the 1449 frames take about
+    # 9 minutes on a busy machine (and, from the CPU time, 3-4 on an idle one): within 10 minutes, so not fewer.
+    # 1.07 MB a frame (gzip), 1.55 GB in all.
+    "indoor": IndoorPreset("indoor", train_rooms=107, val_rooms=54, frames_per_room=9),
+}
+
+
+def get_indoor_preset(name: str) -> IndoorPreset:
+    if name not in INDOOR_PRESETS:
+        raise ConfigError(f"unknown indoor preset {name!r} (known: {', '.join(INDOOR_PRESETS)})", "preset")
+    return INDOOR_PRESETS[name]
 
 
 # ----------------------------------------------------------------------------------------- names
