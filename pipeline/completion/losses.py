@@ -45,14 +45,17 @@ def _no_autocast(t: torch.Tensor):
     return torch.autocast(device_type=t.device.type, enabled=False)
 
 
-def depth_loss(pred: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
-    """Mean squared error [m^2] over the pixels where ``gt`` > 0 (0 when the batch has none)."""
+def depth_loss(pred: torch.Tensor, gt: torch.Tensor, l1_weight_m: float = 0.0) -> torch.Tensor:
+    """Mean squared error [m^2] over the pixels where ``gt`` > 0 (0 when the batch has none), plus
+    ``l1_weight_m`` [m] times their mean absolute error [m] (0: the paper's L2 loss alone)."""
     _check("pred", pred)
     _check("gt", gt, pred)
     with _no_autocast(pred):
         valid = gt > 0
         diff = torch.where(valid, gt.float() - pred.float(), torch.zeros((), device=pred.device))
-        return diff.square().sum() / valid.sum().clamp(min=1)
+        n = valid.sum().clamp(min=1)
+        mse = diff.square().sum() / n
+        return mse + l1_weight_m * diff.abs().sum() / n if l1_weight_m else mse
 
 
 def gradient_loss(pred: torch.Tensor, pseudo_gt: torch.Tensor) -> torch.Tensor:
@@ -132,7 +135,8 @@ def structural_loss(pred: torch.Tensor, pseudo_gt: torch.Tensor, data_range_m: f
 
 
 def total_loss(pred: torch.Tensor, gt: torch.Tensor, pseudo_gt: Optional[torch.Tensor] = None,
-               lam: float = 1.0, structural: bool = True, data_range_m: float = 1.0) -> LossTerms:
+               lam: float = 1.0, structural: bool = True, data_range_m: float = 1.0,
+               l1_weight_m: float = 0.0) -> LossTerms:
     """L_depth + lam * (L_grad + L_SSIM), or L_depth alone with ``structural=False``.
 
     Args:
@@ -141,10 +145,13 @@ def total_loss(pred: torch.Tensor, gt: torch.Tensor, pseudo_gt: Optional[torch.T
         pseudo_gt: pseudo GT (B, 1, H, W) [m]; needed for the structural terms (logged when given).
         lam: weight lambda of the structural loss (the paper: 1).
         structural: include the structural loss in the total (the ablation switch).
+        l1_weight_m: weight [m] of an L1 term added to L_depth (:func:`depth_loss`; 0 = the paper's).
     """
     if not (math.isfinite(lam) and lam >= 0):
         raise ValueError(f"lambda must be a finite value >= 0, got {lam}")
-    ld = depth_loss(pred, gt)
+    if not (math.isfinite(l1_weight_m) and l1_weight_m >= 0):
+        raise ValueError(f"l1_weight_m must be a finite value >= 0, got {l1_weight_m}")
+    ld = depth_loss(pred, gt, l1_weight_m)
     zero = ld.new_zeros(())
     if pseudo_gt is None:
         if structural:

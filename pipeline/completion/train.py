@@ -297,7 +297,7 @@ def train_completion(frames: Sequence[DepthFrame], cfg: CompletionConfig, out_di
             with autocast(device):
                 pred = ddp(b["rgb"], b["sparse"], b["pseudo"])
             terms = total_loss(pred.float(), b["gt"], b["pseudo_gt"], lam=cfg.loss_lambda,
-                               structural=cfg.structural_loss)
+                               structural=cfg.structural_loss, l1_weight_m=cfg.depth_l1_weight_m)
             opt.zero_grad(set_to_none=True)
             terms.total.backward()
             opt.step()

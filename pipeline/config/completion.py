@@ -26,6 +26,8 @@ class CompletionConfig:
     residual: bool = True
     rectify_threshold_m: float = field(default=1.0, metadata={"gt": 0})
     loss_lambda: float = field(default=1.0, metadata={"min": 0})
+    # weight [m] of an L1 term added to the L2 depth loss (0: the paper's loss); see configs/completion_default.yaml
+    depth_l1_weight_m: float = field(default=0.0, metadata={"min": 0})
     crop_h: int = field(default=256, metadata={"min": 16})
     crop_w: int = field(default=512, metadata={"min": 16})
     top_crop: int = field(default=100, metadata={"min": 0})
@@ -84,6 +86,6 @@ class CompletionConfig:
 COMPLETION_TRAIN_KEYS = ("width", "rectification", "structural_loss", "residual", "rectify_threshold_m",
                          "loss_lambda", "crop_h", "crop_w", "top_crop", "batch_size", "lr", "lr_hold_epochs",
                          "lr_step_epochs", "max_train_frames", "crops_per_frame", "holdout_drives",
-                         "bn_recompute_batches")
+                         "bn_recompute_batches", "depth_l1_weight_m")
 # What a finished training stage depends on: the training keys and the number of epochs asked for.
 COMPLETION_STAGE_KEYS = COMPLETION_TRAIN_KEYS + ("epochs",)

@@ -83,6 +83,12 @@ def test_depth_loss_counts_gt_pixels_only():
     pred = torch.tensor([5.0, 1.0, 1.0]).view(1, 1, 1, 3)
     assert depth_loss(pred, gt).item() == pytest.approx((1 + 4) / 2)
     assert depth_loss(pred, torch.zeros_like(gt)).item() == 0.0
+    # with an L1 term of weight 0.5 m: (1 + 4) / 2 + 0.5 * (1 + 2) / 2 m^2, on the GT pixels only
+    assert depth_loss(pred, gt, 0.5).item() == pytest.approx(2.5 + 0.75)
+    terms = total_loss(pred, gt, structural=False, l1_weight_m=0.5)
+    assert terms.total.item() == pytest.approx(3.25) and terms.depth.item() == pytest.approx(3.25)
+    with pytest.raises(ValueError, match="l1_weight_m"):
+        total_loss(pred, gt, structural=False, l1_weight_m=-1.0)
 
 
 def test_total_loss_combines_the_terms_and_backpropagates():
