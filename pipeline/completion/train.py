@@ -13,6 +13,11 @@ Resume rule (:func:`pipeline.torchutil.resume_state`): both files record ``train
 and their ``train_hash``; a ``last.pt`` is resumed only when its hash equals this run's and it has not trained
 past ``epochs``, otherwise training starts over. ``batch_size`` is the global batch (each of ``world_size``
 ranks loads ``batch_size // world_size``).
+
+Frame sources: what the frames are, how they become training crops and how the held-out frames are scored is
+the ``source`` of :func:`train_completion` (:class:`KittiFrames` by default: KITTI depth-completion frames, the
+devkit's errors in mm). The indoor study passes its own (:mod:`pipeline.completion.indoor_train`); the loop
+itself (model, optimiser, schedule, precise BN, checkpoints, resume rule) is the same for both.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Callable, Optional, Sequence
+from typing import Any, Callable, Optional, Protocol, Sequence
 
 import numpy as np
 import torch
@@ -52,8 +57,9 @@ from pipeline.torchutil import (
 )
 
 _log = logging.getLogger("pipeline")
-LOSS_COLUMNS = ("epoch", "lr", "loss", "l_depth", "l_grad", "l_ssim", "seconds", "wall_s", "holdout_rmse_mm",
-                "holdout_mae_mm", "holdout_irmse_per_km")
+LOSS_BASE_COLUMNS = ("epoch", "lr", "loss", "l_depth", "l_grad", "l_ssim", "seconds", "wall_s")
+LOSS_COLUMNS = LOSS_BASE_COLUMNS + ("holdout_rmse_mm", "holdout_mae_mm", "holdout_irmse_per_km")
+"""``loss.csv``'s columns with the default (KITTI) source; another source puts its own held-out columns last."""
 
 
 def lr_at_epoch(cfg: CompletionConfig, epoch: int) -> float:
@@ -158,7 +164,96 @@ def model_holdout_errors(model: torch.nn.Module, meta: dict, frames: Sequence[De
                           completer.rectify_threshold_m)
 
 
-def _write_loss_plot(csv_path: Path, png_path: Path) -> None:
+@dataclass(frozen=True)
+class HoldoutCurve:
+    """How ``loss.png`` draws the held-out learning curve: its ``loss.csv`` column, the key of the pseudo depth's
+    value in ``holdout_pseudo.json``, the axis label, the curve's label and the pseudo line's label format."""
+
+    column: str = "holdout_rmse_mm"
+    baseline_key: str = "rmse_mm"
+    ylabel: str = "RMSE on held-out train drives [mm]"
+    label: str = "DenseLiDAR"
+    baseline_format: str = "pseudo depth ({:.0f} mm)"
+
+
+class FrameSource(Protocol):
+    """What :func:`train_completion` asks of its frames (see :class:`KittiFrames`, the default).
+
+    ``holdout_columns`` are the held-out columns of ``loss.csv`` (the keys of :meth:`model_errors`, in order, each
+    with a ``holdout_`` prefix); ``curve`` how ``loss.png`` draws them. Frames need a ``name``.
+    """
+
+    holdout_columns: Sequence[str]
+    curve: HoldoutCurve
+
+    def split(self, frames: Sequence[Any], cfg: CompletionConfig) -> tuple[list, list]: ...
+
+    def settings(self, cfg: CompletionConfig, seed: int, frames: Sequence[Any]) -> dict[str, Any]: ...
+
+    def meta(self) -> dict[str, Any]: ...
+
+    def crops(self, frames: Sequence[Any], cfg: CompletionConfig, seed: int,
+              progress: bool) -> torch.utils.data.Dataset: ...
+
+    def pseudo_errors(self, frames: Sequence[Any], cfg: CompletionConfig) -> dict[str, float]: ...
+
+    def model_errors(self, model: torch.nn.Module, meta: dict, frames: Sequence[Any],
+                     device: torch.device) -> dict[str, float]: ...
+
+    def describe_pseudo(self, n: int, ref: dict[str, float]) -> str: ...
+
+    def describe_model(self, held: dict[str, float]) -> str: ...
+
+
+class KittiFrames:
+    """The default frame source of :func:`train_completion`: KITTI depth-completion frames (``DepthFrame``).
+
+    Held out: the frames of the last ``holdout_drives`` drives (``holdout_eval_frames`` of them scored), with the
+    KITTI devkit's RMSE / MAE [mm] and iRMSE [1/km]; crops: :class:`CompletionCrops` (the paper's, below
+    ``top_crop``); the training settings: :func:`training_settings`.
+    """
+
+    holdout_columns = LOSS_COLUMNS[len(LOSS_BASE_COLUMNS):]
+    curve = HoldoutCurve()
+
+    def split(self, frames: Sequence[DepthFrame], cfg: CompletionConfig) -> tuple[list, list]:
+        """(frames to train on, held-out frames to score)."""
+        frames, held_out = split_holdout(frames, cfg.holdout_drives)
+        frames = frames[: cfg.max_train_frames] if cfg.max_train_frames else frames
+        return frames, evenly_spaced(held_out, cfg.holdout_eval_frames)
+
+    def settings(self, cfg: CompletionConfig, seed: int, frames: Sequence[DepthFrame]) -> dict[str, Any]:
+        return training_settings(cfg, seed, [f.name for f in frames])
+
+    def meta(self) -> dict[str, Any]:
+        """What the checkpoints record besides :func:`checkpoint_meta` (nothing for KITTI)."""
+        return {}
+
+    def crops(self, frames: Sequence[DepthFrame], cfg: CompletionConfig, seed: int,
+              progress: bool) -> torch.utils.data.Dataset:
+        return CompletionCrops(frames, cfg.crop_h, cfg.crop_w, cfg.top_crop, rectification=cfg.rectification,
+                               rectify_threshold_m=cfg.rectify_threshold_m, seed=seed,
+                               crops_per_frame=cfg.crops_per_frame, cache_gib=cfg.input_cache_gib,
+                               progress=progress)
+
+    def pseudo_errors(self, frames: Sequence[DepthFrame], cfg: CompletionConfig) -> dict[str, float]:
+        """The pseudo depth's errors on the held-out frames (the bar the curve is read against)."""
+        return holdout_errors(frames, lambda i: i.pseudo, cfg.rectification, cfg.rectify_threshold_m)
+
+    def model_errors(self, model: torch.nn.Module, meta: dict, frames: Sequence[DepthFrame],
+                     device: torch.device) -> dict[str, float]:
+        """The unit's errors on the held-out frames, keys in the order of :attr:`holdout_columns`."""
+        return model_holdout_errors(model, meta, frames, device)
+
+    def describe_pseudo(self, n: int, ref: dict[str, float]) -> str:
+        return (f"pseudo depth on the {n} held-out frames: RMSE {ref['rmse_mm']:.0f} mm, "
+                f"MAE {ref['mae_mm']:.0f} mm, iRMSE {ref['irmse_per_km']:.2f} 1/km")
+
+    def describe_model(self, held: dict[str, float]) -> str:
+        return f", held-out RMSE {held['rmse_mm']:.0f} mm MAE {held['mae_mm']:.0f} mm"
+
+
+def _write_loss_plot(csv_path: Path, png_path: Path, spec: HoldoutCurve = HoldoutCurve()) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -168,8 +263,8 @@ def _write_loss_plot(csv_path: Path, png_path: Path) -> None:
     if not rows:
         return
     ep = [int(r["epoch"]) + 1 for r in rows]
-    curve = [(float(r["wall_s"]) / 3600, float(r["holdout_rmse_mm"])) for r in rows
-             if r.get("holdout_rmse_mm") not in (None, "", "nan") and r.get("wall_s") not in (None, "")]
+    curve = [(float(r["wall_s"]) / 3600, float(r[spec.column])) for r in rows
+             if r.get(spec.column) not in (None, "", "nan") and r.get("wall_s") not in (None, "")]
     fig, axes = plt.subplots(1, 2 if curve else 1, figsize=(11 if curve else 6, 3.5), squeeze=False)
     ax = axes[0, 0]
     for key in ("loss", "l_depth", "l_grad", "l_ssim"):
@@ -181,15 +276,15 @@ def _write_loss_plot(csv_path: Path, png_path: Path) -> None:
     ax.legend()
     if curve:
         ax = axes[0, 1]
-        ax.plot([c[0] for c in curve], [c[1] for c in curve], marker="o", ms=3, label="DenseLiDAR")
+        ax.plot([c[0] for c in curve], [c[1] for c in curve], marker="o", ms=3, label=spec.label)
         baseline = csv_path.parent / "holdout_pseudo.json"
         if baseline.is_file():
             import json
 
-            ref = json.loads(baseline.read_text())["rmse_mm"]
-            ax.axhline(ref, color="k", ls="--", lw=1, label=f"pseudo depth ({ref:.0f} mm)")
+            ref = json.loads(baseline.read_text())[spec.baseline_key]
+            ax.axhline(ref, color="k", ls="--", lw=1, label=spec.baseline_format.format(ref))
         ax.set_xlabel("training time [h]")
-        ax.set_ylabel("RMSE on held-out train drives [mm]")
+        ax.set_ylabel(spec.ylabel)
         ax.grid(alpha=0.3)
         ax.legend()
     fig.tight_layout()
@@ -218,13 +313,17 @@ def _bn_batches(data: CompletionCrops, cfg: CompletionConfig, seed: int, batch: 
                for k in ("rgb", "sparse", "pseudo")}
 
 
-def train_completion(frames: Sequence[DepthFrame], cfg: CompletionConfig, out_dir: Path, *, seed: int = 0,
-                     data_label: str = "", progress: Optional[Callable[[str], None]] = None) -> TrainResult:
+def train_completion(frames: Sequence[Any], cfg: CompletionConfig, out_dir: Path, *, seed: int = 0,
+                     data_label: str = "", progress: Optional[Callable[[str], None]] = None,
+                     source: Optional[FrameSource] = None) -> TrainResult:
     """Train one unit on ``frames`` with ``cfg``.
 
-    Resumes from ``out_dir/last.pt`` only when it was made with the same training settings (module docstring);
-    ``cfg.batch_size`` is the global batch over all ranks.
+    ``source`` says what the frames are (default :class:`KittiFrames`: KITTI ``DepthFrame`` s; the indoor study
+    passes :class:`pipeline.completion.indoor_train.IndoorFrames`). Resumes from ``out_dir/last.pt`` only when
+    it was made with the same training settings (module docstring); ``cfg.batch_size`` is the global batch over
+    all ranks.
     """
+    source = KittiFrames() if source is None else source
     out_dir = Path(out_dir)
     env, device = init_distributed(cfg.device)
     rank_batch = per_rank_batch(cfg.batch_size, env.world_size)
@@ -232,10 +331,8 @@ def train_completion(frames: Sequence[DepthFrame], cfg: CompletionConfig, out_di
         _log.info("batch_size %d over %d ranks: %d per rank, %d per step", cfg.batch_size, env.world_size,
                   rank_batch, rank_batch * env.world_size)
     seed_everything(seed + env.rank)
-    frames, held_out = split_holdout(frames, cfg.holdout_drives)
-    frames = frames[: cfg.max_train_frames] if cfg.max_train_frames else frames
-    held_out = evenly_spaced(held_out, cfg.holdout_eval_frames)
-    settings = training_settings(cfg, seed, [f.name for f in frames])
+    frames, held_out = source.split(frames, cfg)
+    settings = source.settings(cfg, seed, frames)
     switches = Switches(cfg.rectification, cfg.structural_loss, cfg.residual)
     # channels-last: about 20 % faster steps on CPU (oneDNN) at the default width, and the layout CUDA prefers
     model = build_dcu(cfg.width, switches).to(device, memory_format=torch.channels_last)
@@ -251,10 +348,7 @@ def train_completion(frames: Sequence[DepthFrame], cfg: CompletionConfig, out_di
     ddp = model
     if env.distributed:
         ddp = torch.nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
-    data = CompletionCrops(frames, cfg.crop_h, cfg.crop_w, cfg.top_crop, rectification=cfg.rectification,
-                           rectify_threshold_m=cfg.rectify_threshold_m, seed=seed,
-                           crops_per_frame=cfg.crops_per_frame, cache_gib=cfg.input_cache_gib,
-                           progress=env.is_main and progress is not None)
+    data = source.crops(frames, cfg, seed, env.is_main and progress is not None)
     sampler = DistributedSampler(data, env.world_size, env.rank, shuffle=True, seed=seed) if env.distributed else None
     generator = torch.Generator().manual_seed(seed)
     loader = DataLoader(data, batch_size=rank_batch, shuffle=sampler is None, sampler=sampler,
@@ -265,7 +359,7 @@ def train_completion(frames: Sequence[DepthFrame], cfg: CompletionConfig, out_di
         out_dir.mkdir(parents=True, exist_ok=True)
         if start_epoch == 0 or not csv_path.is_file():
             with atomic_path(csv_path) as tmp:
-                tmp.write_text(",".join(LOSS_COLUMNS) + "\n")
+                tmp.write_text(",".join(LOSS_BASE_COLUMNS + tuple(source.holdout_columns)) + "\n")
     wall = _trained_seconds(csv_path) if start_epoch else 0.0
     baseline = out_dir / "holdout_pseudo.json"
     if env.is_main and held_out and not baseline.is_file():  # the pseudo depth on the same frames: the bar to beat
@@ -273,11 +367,10 @@ def train_completion(frames: Sequence[DepthFrame], cfg: CompletionConfig, out_di
 
         from pipeline.fsutil import write_text_atomic
 
-        ref = holdout_errors(held_out, lambda i: i.pseudo, cfg.rectification, cfg.rectify_threshold_m)
+        ref = source.pseudo_errors(held_out, cfg)
         write_text_atomic(baseline, json.dumps({"frames": [f.name for f in held_out], **ref}, indent=2) + "\n")
         if progress is not None:
-            progress(f"pseudo depth on the {len(held_out)} held-out frames: RMSE {ref['rmse_mm']:.0f} mm, "
-                     f"MAE {ref['mae_mm']:.0f} mm, iRMSE {ref['irmse_per_km']:.2f} 1/km")
+            progress(source.describe_pseudo(len(held_out), ref))
     t_start = time.perf_counter()
     final = math.nan
     for epoch in range(start_epoch, cfg.epochs):
@@ -311,23 +404,23 @@ def train_completion(frames: Sequence[DepthFrame], cfg: CompletionConfig, out_di
         seconds = time.perf_counter() - t0
         wall += seconds
         if env.is_main:
-            meta = checkpoint_meta(cfg, model, epoch, seed, data_label, settings)
-            held = model_holdout_errors(model, meta, held_out, device)
+            meta = {**checkpoint_meta(cfg, model, epoch, seed, data_label, settings), **source.meta()}
+            held = source.model_errors(model, meta, held_out, device)
             row = ([epoch, f"{lr:.6g}"] + [f"{m:.6g}" for m in means]
                    + [f"{seconds:.2f}", f"{wall:.1f}"] + [f"{held[k]:.6g}" for k in held])
             with csv_path.open("a") as f:
                 f.write(",".join(map(str, row)) + "\n")
             save_checkpoint(last, model, meta, opt)
-            _write_loss_plot(csv_path, png_path)
+            _write_loss_plot(csv_path, png_path, source.curve)
             if progress is not None:
-                curve = (f", held-out RMSE {held['rmse_mm']:.0f} mm MAE {held['mae_mm']:.0f} mm"
-                         if held_out else "")
+                curve = source.describe_model(held) if held_out else ""
                 progress(f"epoch {epoch + 1}/{cfg.epochs}: loss {means[0]:.4g} (depth {means[1]:.4g}, "
                          f"grad {means[2]:.4g}, ssim {means[3]:.4g}), lr {lr:.3g}, {seconds:.0f} s{curve}")
         barrier()
     weights = out_dir / "model.pt"
     if env.is_main:
-        save_checkpoint(weights, model, checkpoint_meta(cfg, model, cfg.epochs - 1, seed, data_label, settings))
+        save_checkpoint(weights, model, {**checkpoint_meta(cfg, model, cfg.epochs - 1, seed, data_label, settings),
+                                         **source.meta()})
     barrier()
     return TrainResult(weights, cfg.epochs, final, count_parameters(unwrap(model)), time.perf_counter() - t_start,
                        training_hash(settings))

@@ -7,6 +7,7 @@ from typing import Optional
 
 from pipeline.config.completion import CompletionConfig
 from pipeline.config.detection import DetectionConfig
+from pipeline.config.indoor import IndoorConfig
 from pipeline.config.slam import SlamConfig
 
 
@@ -44,3 +45,4 @@ class ExperimentConfig:
     completion: CompletionConfig = field(default_factory=CompletionConfig)
     slam: SlamConfig = field(default_factory=SlamConfig)
     detection: DetectionConfig = field(default_factory=DetectionConfig)
+    indoor: IndoorConfig = field(default_factory=IndoorConfig)

@@ -18,7 +18,7 @@ from pipeline.synth.presets import embedded_root
 
 DEFAULT_OUT = Path("results")
 EMBEDDED = "embedded"
-__all__ = ["DEFAULT_OUT", "EMBEDDED", "DataSource", "add_run_args", "embedded_root", "resolve_data"]
+__all__ = ["DEFAULT_OUT", "EMBEDDED", "DataSource", "add_run_args", "embedded_root", "resolve_data", "resolve_nyu_data"]
 
 
 def add_run_args(parser: argparse.ArgumentParser, per_frame: bool = True) -> None:
@@ -63,3 +63,32 @@ def resolve_data(data: Optional[str], kind: LayoutKind, preset: str = "default",
     part = "odometry" if kind == "odometry" else "object"
     world = ensure_world(embedded_root(preset, seed), preset=preset, seed=seed, workers=workers, parts=(part,))
     return DataSource(find_layout(world, kind), f"synthetic world (preset {preset}, seed {seed})")
+
+
+def resolve_nyu_data(data: Optional[str], preset: str = "indoor", seed: int = 0, workers: int = 1) -> DataSource:
+    """The NYUv2-layout tree for ``--data`` (a labelled ``.mat``, a folder holding it, or Ma's ``nyudepthv2/``);
+    None: the embedded indoor world (Ma's layout, synthetic), rendered on first use.
+
+    The label says ``NYUv2`` only for data that is not the project's synthetic world (no ``SYNTHETIC.md`` beside
+    it); DataError when ``--data`` holds no NYUv2 layout or ``preset`` is not an indoor preset.
+    """
+    from pipeline.nyu.layouts import NyuLayout
+    from pipeline.synth.presets import INDOOR_PRESETS
+
+    if data is not None and data != EMBEDDED:
+        p = Path(data)
+        lay = NyuLayout(p)  # DataError when no layout is recognised
+        folder = p if p.is_dir() else p.parent
+        if (folder / "SYNTHETIC.md").is_file():
+            return DataSource(p, f"synthetic indoor world at {p.resolve()} (NYUv2 layout, not NYUv2)")
+        what = "labelled file" if lay.kind == "labelled" else "Ma's h5 layout"
+        return DataSource(p, f"NYUv2 ({what}) at {p.resolve()}")
+    if preset not in INDOOR_PRESETS:
+        from pipeline.errors import ConfigError
+
+        raise ConfigError(f"the indoor study's embedded world needs an indoor preset ({', '.join(INDOOR_PRESETS)}), "
+                          f"got {preset!r}", "data.synth_preset")
+    from pipeline.synth import ensure_indoor
+
+    root = ensure_indoor(embedded_root(preset, seed), preset=preset, seed=seed, workers=workers)
+    return DataSource(root, f"synthetic indoor world (preset {preset}, seed {seed}; NYUv2 layout, not NYUv2)")

@@ -16,7 +16,7 @@ def imported_modules(module) -> set[str]:
     return names | {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
 
 
-@pytest.mark.parametrize("run", ["detection", "slam"])
+@pytest.mark.parametrize("run", ["detection", "slam", "indoor"])
 @pytest.mark.parametrize("part", ["report", "figures"])
 def test_report_and_figures_do_not_import_the_orchestration(run, part):
     module = importlib.import_module(f"pipeline.runs.{run}_{part}")
