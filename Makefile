@@ -26,7 +26,7 @@ $(STAMP): pyproject.toml Makefile
 	$(PY) -m pip install -q --upgrade pip >/dev/null
 	# torch first, pinned, so no CUDA build of several GB is pulled by the range in pyproject.toml
 	$(PY) -m pip install -q torch==2.13.0
-	$(PY) -m pip install -q -e ".[dev,$(OPEN3D)]"
+	$(PY) -m pip install -q -e ".[dev,onnx,$(OPEN3D)]"
 	touch $(STAMP)
 
 lint: install

@@ -24,13 +24,16 @@ GROUPS = {
     "eval": "score predictions with the official KITTI metrics (depth, detection, odometry)",
     "compare": "compare finished runs side by side",
     "bench": "measure speed figures into results/bench.json",
+    "export": "export a trained model (onnx)",
     "slam": "SLAM tools (vocabulary building)",
 }
 DEBUG_HELP = "show tracebacks instead of one-line errors"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The full parser: one sub-command group per entry of ``GROUPS``, filled by ``pipeline.runs`` modules."""
+    """The full parser: one sub-command group per entry of ``GROUPS``, filled by ``pipeline.runs`` modules
+    (``register(groups)``), and the top-level commands those modules add (``register_top(top)``, e.g.
+    ``pipeline complete``)."""
     parser = argparse.ArgumentParser(
         prog="pipeline",
         description="DenseLiDAR depth completion and its downstream experiments on KITTI layouts. "
@@ -52,6 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
         register = getattr(module, "register", None)
         if register is not None:
             register(groups)
+        register_top = getattr(module, "register_top", None)
+        if register_top is not None:
+            register_top(top)
     for sub in top.choices.values():
         _accept_debug(sub)
     return parser

@@ -28,6 +28,8 @@ kept.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import fcntl
 import functools
 import hashlib
 import json
@@ -384,9 +386,16 @@ class FrameStage:
 
     def open(self) -> dict:
         """Make the folder this identity's: keep it when its identity matches (resume), else clear or refuse;
-        remove the temporaries that killed writers left in it. Returns the identity."""
-        out = Path(self.out_dir)
+        remove the temporaries that killed writers left in it. Returns the identity.
+
+        Shards that start together (a Slurm array) open one folder at once: the check-and-clear runs under an
+        exclusive lock (:func:`folder_lock`), so no shard clears a fresh folder another has just stamped."""
         ident = self.identity()
+        with folder_lock(Path(self.out_dir)):
+            return self._open(ident)
+
+    def _open(self, ident: dict) -> dict:
+        out = Path(self.out_dir)
         stamp = out / STAGE_IDENTITY
         old = read_json(stamp)
         if old is not None and old != ident:
@@ -478,6 +487,19 @@ class _FrameTask:
         record = {"key": k, "inputs": prints, "result": result}
         write_text_atomic(_record_path(self.out_dir, k), json.dumps(record, sort_keys=True, default=str))
         return result
+
+
+@contextlib.contextmanager
+def folder_lock(folder: Path):
+    """Hold an exclusive POSIX lock (``fcntl.lockf``, which NFS and cluster file systems honour) on the lock file
+    ``.<name>.lock`` beside ``folder`` (kept; an empty dotfile) for the duration of the block."""
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    with open(folder.parent / f".{folder.name}.lock", "a+") as f:
+        fcntl.lockf(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.lockf(f, fcntl.LOCK_UN)
 
 
 def _record_path(out_dir: os.PathLike | str, key: str) -> Path:

@@ -297,11 +297,20 @@ class SlamRun:
             poses = anchor @ np.linalg.inv(poses[0]) @ poses
         return self.traj_frames.copy(), poses
 
-    def write_trajectory(self, path: PathLike, calib: Calib, anchor: Optional[np.ndarray] = None) -> Path:
-        """Write the camera-0 trajectory in KITTI's pose format with a leading frame-index column."""
+    def write_trajectory(self, path: PathLike, calib: Calib, times_s: np.ndarray,
+                         anchor: Optional[np.ndarray] = None) -> "TrajectoryFiles":
+        """Write the camera-0 trajectory as two files that evo's CLI reads as they are (see
+        :func:`write_trajectory_files`): ``path`` in KITTI's format (12 columns, one row per input frame) and
+        ``path`` with suffix ``.tum`` (the frames of the final trajectory only, with their timestamps).
+
+        Args:
+            path: the KITTI file, e.g. ``run_0.txt``.
+            calib: the sequence's calibration.
+            times_s: (F,) the sequence's timestamps [s] indexed by frame index (``times.txt``).
+            anchor: as :meth:`trajectory_cam0`.
+        """
         ids, poses = self.trajectory_cam0(calib, anchor)
-        write_poses(path, poses, ids)
-        return Path(path)
+        return write_trajectory_files(path, self.frame_ids, ids, poses, times_s)
 
     def summary(self) -> dict:
         """Plain numbers of the run (for JSON)."""
@@ -309,6 +318,91 @@ class SlamRun:
                 "returncode": self.returncode, "frames": self.n_frames, "tracked_frac": self.tracked_frac,
                 "trajectory_frames": int(self.traj_frames.shape[0]), "matched_points": self.mean_map_points,
                 "fps": self.fps, "wall_s": self.wall_s, "log": str(self.log_path)}
+
+
+# ----------------------------------------------------------------------------------------- trajectory files
+@dataclass(frozen=True)
+class TrajectoryFiles:
+    """The two trajectory files of a run (:func:`write_trajectory_files`).
+
+    Attributes:
+        kitti: the KITTI pose file (12 columns, one row per input frame).
+        tum: the TUM file (``timestamp tx ty tz qx qy qz qw``, the frames of the final trajectory only).
+        held_frames: (H,) frame indices whose KITTI row holds another frame's pose (not in the final trajectory).
+    """
+
+    kitti: Path
+    tum: Path
+    held_frames: np.ndarray
+
+
+def hold_lost_poses(frame_ids: np.ndarray, traj_frames: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray,
+                                                                                                np.ndarray]:
+    """One pose per input frame from a trajectory that leaves frames out.
+
+    A frame of the trajectory keeps its pose; a frame missing from it (lost, or not in the final map) holds the
+    pose of the nearest earlier frame that has one, and frames before the first take the first one's pose (a
+    tracker that stood still: the devkit then charges the ground truth's motion over the gap to it).
+
+    Args:
+        frame_ids: (N,) increasing frame indices of the input.
+        traj_frames: (M,) increasing frame indices of the trajectory, M >= 1, each in ``frame_ids``.
+        poses: (M, 4, 4) poses of the trajectory.
+
+    Returns:
+        (N, 4, 4) poses and the (N,) bool mask of the frames that hold another frame's pose.
+    """
+    frame_ids = np.asarray(frame_ids, dtype=np.int64)
+    traj_frames = np.asarray(traj_frames, dtype=np.int64)
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.shape != (traj_frames.shape[0], 4, 4) or traj_frames.shape[0] == 0:
+        raise ValueError(f"need (M, 4, 4) poses for M >= 1 trajectory frames, got {poses.shape} for "
+                         f"{traj_frames.shape[0]}")
+    if np.any(np.diff(traj_frames) <= 0) or not np.isin(traj_frames, frame_ids).all():
+        raise ValueError("trajectory frames must be increasing input frames")
+    pos = np.searchsorted(traj_frames, frame_ids, side="right") - 1  # last trajectory frame <= each input frame
+    held = (pos < 0) | (traj_frames[np.maximum(pos, 0)] != frame_ids)
+    return poses[np.maximum(pos, 0)], held
+
+
+def write_trajectory_files(path: PathLike, frame_ids: np.ndarray, traj_frames: np.ndarray, poses: np.ndarray,
+                           times_s: np.ndarray) -> TrajectoryFiles:
+    """Write a run's camera-0 trajectory as ``evo_ape kitti GT path`` and ``evo_ape tum GT.tum path.tum`` read it.
+
+    - ``path`` (KITTI, 12 columns): one row per input frame (``frame_ids``; in ``pipeline run slam`` every frame
+      of the sequence, or the first N with ``--max-frames N``, so row i is ground-truth frame i); a frame missing from the trajectory holds the last
+      tracked pose (:func:`hold_lost_poses`). It is complete, as the devkit and ``evo_ape kitti`` want, and a
+      scorer of it charges the lost frames as a standing tracker.
+    - ``path.with_suffix(".tum")`` (TUM): only the trajectory's frames, each at its ``times.txt`` timestamp, so
+      evo (and ``pipeline eval odometry --format tum --times times.txt``) associates them with the ground truth;
+      its ``#`` header lists the held frames. ``pipeline run slam`` scores this file: no held pose is scored.
+
+    Args:
+        path: the KITTI file.
+        frame_ids: (N,) increasing frame indices of the input.
+        traj_frames: (M,) frame indices of the trajectory (increasing, M >= 1).
+        poses: (M, 4, 4) camera-0 poses [m].
+        times_s: (F,) timestamps [s] indexed by frame index (F > every frame index).
+    """
+    from pipeline.kitti.files import write_tum_poses
+
+    path = Path(path)
+    times_s = np.asarray(times_s, dtype=np.float64)
+    traj_frames = np.asarray(traj_frames, dtype=np.int64)
+    if traj_frames.size and traj_frames.max() >= times_s.size:
+        raise ValueError(f"frame {int(traj_frames.max())} has no timestamp ({times_s.size} given)")
+    filled, held = hold_lost_poses(frame_ids, traj_frames, poses)
+    held_ids = np.asarray(frame_ids, dtype=np.int64)[held]
+    write_poses(path, filled)
+    shown = " ".join(str(int(i)) for i in held_ids[:200]) + (" ..." if held_ids.size > 200 else "")
+    header = [f"camera-0 poses of {traj_frames.size} tracked frames of {len(frame_ids)} "
+              f"(frames {int(frame_ids[0])}..{int(frame_ids[-1])}); timestamps from times.txt",
+              f"{held_ids.size} frames not tracked, holding the last tracked pose in {path.name}"
+              + (f": {shown}" if held_ids.size else ""),
+              "timestamp tx ty tz qx qy qz qw"]
+    tum = path.with_suffix(".tum")
+    write_tum_poses(tum, times_s[traj_frames], poses, header)
+    return TrajectoryFiles(path, tum, held_ids)
 
 
 # ----------------------------------------------------------------------------------------- running
@@ -459,22 +553,29 @@ def run_orbslam(mode: Mode | str, frames: SlamFrames, settings_path: PathLike, v
 
 def run_many(mode: Mode | str, frames: SlamFrames, settings_path: PathLike, vocabulary_path: PathLike,
              out_dir: PathLike, runs: int, calib: Optional[Calib] = None,
-             anchor_poses: Optional[np.ndarray] = None, **kwargs) -> list[SlamRun]:
+             anchor_poses: Optional[np.ndarray] = None, seq_times_s: Optional[np.ndarray] = None,
+             **kwargs) -> list[SlamRun]:
     """``runs`` independent runs (ORB-SLAM is not deterministic); each in ``<out_dir>/run_<k>/``.
 
-    With ``calib``, each successful run's camera-0 trajectory is also written to ``<out_dir>/run_<k>.txt``
-    (KITTI format with frame indices), anchored to ``anchor_poses[first frame]`` when ground-truth poses
-    (N, 4, 4) are given.
+    With ``calib``, each successful run's camera-0 trajectory is also written as ``<out_dir>/run_<k>.txt``
+    (KITTI, 12 columns, one row per frame, lost frames holding the last tracked pose) and ``<out_dir>/run_<k>.tum``
+    (TUM, the tracked frames at their timestamps; see :func:`write_trajectory_files`), anchored to
+    ``anchor_poses[first frame]`` when ground-truth poses (N, 4, 4) are given. ``seq_times_s`` are the TUM file's
+    timestamps indexed by frame index (the sequence's ``times.txt``; default: the times the frames were fed with,
+    which differ when pacing slows the feed).
     """
     out: list[SlamRun] = []
     out_dir = Path(out_dir)
+    if seq_times_s is None and len(frames):
+        seq_times_s = np.full(int(frames.frame_ids.max()) + 1, np.nan)
+        seq_times_s[frames.frame_ids] = frames.times_s
     for k in range(runs):
         run = run_orbslam(mode, frames, settings_path, vocabulary_path, out_dir / f"run_{k}", **kwargs)
         if calib is not None and not run.failed:
             anchor = None
             if anchor_poses is not None:
                 anchor = np.asarray(anchor_poses)[int(run.traj_frames[0])]
-            run.write_trajectory(out_dir / f"run_{k}.txt", calib, anchor)
+            run.write_trajectory(out_dir / f"run_{k}.txt", calib, seq_times_s, anchor)
         out.append(run)
     return out
 

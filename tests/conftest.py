@@ -73,3 +73,34 @@ def small_calib() -> "calib.Calib":
     P = np.array([[60.0, 0, 60, 0], [0, 60.0, 32, 0], [0, 0, 1, 0]])
     tr = np.array([[0, -1.0, 0, 0], [0, 0, -1.0, -0.08], [1.0, 0, 0, -0.27]])
     return calib.Calib(P=(P, P, P, P), R0_rect=np.eye(3), Tr_velo_to_cam=tr)
+
+
+@pytest.fixture(scope="session")
+def onnx_unit(tmp_path_factory):
+    """A width-0.05 completion checkpoint with random fixed-seed weights (random batch-norm statistics, a non-zero
+    residual head, non-default settings in its meta) and its ONNX export, made once per session (the export
+    traces for about 10 s): ``(checkpoint, onnx_path, OnnxExport)``. Skipped without the ``onnx`` extra."""
+    for name in ("onnx", "onnxruntime", "onnxscript"):
+        pytest.importorskip(name)
+    import torch
+
+    from pipeline.completion.model import DCU
+    from pipeline.completion.onnx_export import export_onnx
+    from pipeline.torchutil import save_checkpoint
+
+    torch.manual_seed(0)
+    m = DCU(width=0.05)
+    with torch.no_grad():
+        for mod in m.modules():
+            if isinstance(mod, torch.nn.BatchNorm2d):
+                mod.running_mean.normal_(0, 0.1)
+                mod.running_var.uniform_(0.5, 2.0)
+                mod.weight.uniform_(0.5, 1.5)
+                mod.bias.normal_(0, 0.1)
+        torch.nn.init.normal_(m.head.weight, std=0.1)  # a residual of about a metre (zero would hide the body)
+        m.head.bias.fill_(0.2)
+    root = tmp_path_factory.mktemp("onnx_unit")
+    ckpt = save_checkpoint(root / "random.pt", m, {**m.hparams, "rectification": True, "rectify_threshold_m": 0.8,
+                                                   "min_depth_m": 1.5})
+    res = export_onnx(ckpt, root / "random.onnx")
+    return ckpt, res.path, res

@@ -1,6 +1,6 @@
 """Benchmarks behind ``make bench``.
 
-Each module in this package defines ``measure() -> dict[str, float | None]``: named figures, ``None``
+Each module in this package defines ``measure() -> dict[str, float | None | Measured]``: named figures, ``None``
 where a figure cannot be measured on this machine (a GPU figure without a GPU). ``run_benchmarks`` writes
 them, fresh, into one JSON object (``results/bench.json``): figure name -> ``{"value", "device", "machine"}``,
 where ``machine`` holds hostname-independent facts (platform, CPU model and cores, torch version, CUDA
@@ -8,6 +8,11 @@ device) and ``device`` is the CPU model, or the CUDA device name for a GPU figur
 the words of its name; ``None`` on a machine without CUDA). Nothing of an older file is kept: a figure in
 the file was measured by the run that wrote it. Each finished run also appends one line
 ``{"utc": ..., "figures": <that object>}`` to the history beside it (``results/bench_history.jsonl``).
+
+A module may return a :class:`Measured` instead of a bare number: the value and ``details``, how it was measured
+(for a timed figure the :class:`pipeline.timing.Timing` fields: method, whether the device was synchronised before
+each clock read, warm-up and runs, device name, torch threads; plus its precision and whether the CPU stages are
+included), or, for a ``None`` value, the ``reason`` it is missing. They are written as the record's ``details``.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ import time
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Iterable, Mapping, Optional
+from typing import Any, Iterable, Mapping, Optional, Union
 
 from pipeline.fsutil import write_text_atomic
 
@@ -51,16 +56,37 @@ class Machine:
 
 
 @dataclass(frozen=True)
+class Measured:
+    """A figure with how it was measured (``details``: JSON values), or why it could not be (``reason``)."""
+
+    value: Optional[float]
+    details: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+    @classmethod
+    def missing(cls, reason: str, **details: Any) -> "Measured":
+        """A figure this machine cannot measure (e.g. a GPU figure without CUDA), with the reason."""
+        return cls(None, {"reason": reason, **details})
+
+
+FigureValue = Union[float, int, None, Measured]
+
+
+@dataclass(frozen=True)
 class FigureRecord:
-    """One figure as written: its value, the device it ran on and the machine."""
+    """One figure as written: its value, the device it ran on and the machine (and how it was measured)."""
 
     value: Optional[float]
     device: Optional[str]
     """The CPU model, or the CUDA device name for a GPU figure; None for a GPU figure without CUDA."""
     machine: Machine
+    details: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    """How the figure was measured (:class:`Measured`); left out of the JSON when empty."""
 
     def to_json(self) -> dict:
-        return dataclasses.asdict(self)
+        doc = {"value": self.value, "device": self.device, "machine": dataclasses.asdict(self.machine)}
+        if self.details:
+            doc["details"] = json.loads(json.dumps(dict(self.details), allow_nan=False))
+        return doc
 
 
 def cpu_model(cpuinfo: str) -> Optional[str]:
@@ -94,17 +120,20 @@ def is_gpu_figure(name: str) -> bool:
     return "gpu" in name.split("_")
 
 
-def figure_records(values: Mapping[str, Optional[float]], machine: Machine) -> dict[str, FigureRecord]:
+def figure_records(values: Mapping[str, FigureValue], machine: Machine) -> dict[str, FigureRecord]:
     """Each figure with the device it ran on and ``machine``; raises ValueError for a non-finite or non-number value."""
     out = {}
     for name, value in values.items():
+        details: Mapping[str, Any] = {}
+        if isinstance(value, Measured):
+            value, details = value.value, value.details
         if value is not None:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ValueError(f"figure {name!r}: expected a number or None, got {value!r}")
             if not math.isfinite(value):
                 raise ValueError(f"figure {name!r}: not finite ({value})")
         device = machine.cuda_device if is_gpu_figure(name) else machine.cpu_model
-        out[name] = FigureRecord(None if value is None else float(value), device, machine)
+        out[name] = FigureRecord(None if value is None else float(value), device, machine, dict(details))
     return out
 
 
@@ -123,7 +152,7 @@ def write_figures(out: Path, records: Mapping[str, FigureRecord]) -> Path:
     return write_text_atomic(out, json.dumps(_document(records), indent=2, allow_nan=False) + "\n")
 
 
-def write_bench(out: Path, values: Mapping[str, Optional[float]], machine: Machine,
+def write_bench(out: Path, values: Mapping[str, FigureValue], machine: Machine,
                 utc: Optional[datetime] = None) -> dict[str, FigureRecord]:
     """Write one finished run: ``out`` afresh, and one line appended to :func:`history_path` ``(out)``.
 
@@ -157,7 +186,7 @@ def run_benchmarks(out: Path, only: Optional[Iterable[str]] = None,
 
         raise DataError(f"unknown benchmark(s) {unknown}; known: {bench_modules()}")
     machine = machine or this_machine()
-    values: dict[str, Optional[float]] = {}
+    values: dict[str, FigureValue] = {}
     for name in names:
         t0 = time.perf_counter()
         print(f"[bench] {name} ...", file=sys.stderr, flush=True)

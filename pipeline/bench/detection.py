@@ -12,7 +12,8 @@
   batch 32, on 1,536 random labelled frustums, one thread (``..._2threads``: two); the figure is the second
   epoch's frustums per second. ``fpointnet_train_frustums_per_s_cpu_n1024`` is the same at N 1024 / M 512.
 - ``fpointnet_train_steps_per_s_gpu_b32``: optimiser steps per second of the paper-size model (width 1,
-  N = 1024, M = 512), batch 32, on CUDA; None without a GPU.
+  N = 1024, M = 512), batch 32, float32, on CUDA (:func:`pipeline.timing.time_call`: CUDA events, median step
+  after a warm-up; the details name the device); None without a GPU, with the reason.
 """
 
 from __future__ import annotations
@@ -148,9 +149,13 @@ def train_frustums_per_s_cpu(width: float, n_points: int, n_object_points: int, 
         torch.set_num_threads(before)
 
 
-def train_steps_per_s_gpu(batch: int = 32, steps: int = 30) -> float | None:
+def train_steps_per_s_gpu(batch: int = 32, steps: int = 30):
+    """Steps per second (a :class:`~pipeline.bench.Measured`), or None with the reason without CUDA."""
+    from pipeline.bench import Measured
+    from pipeline.timing import time_call
+
     if not torch.cuda.is_available():
-        return None
+        return Measured.missing("no CUDA device on this machine (torch.cuda.is_available() is False)")
     from detection.losses import Targets, fpointnet_loss
     from detection.model import FPointNetV1
 
@@ -171,28 +176,27 @@ def train_steps_per_s_gpu(batch: int = 32, steps: int = 30) -> float | None:
         loss.backward()
         opt.step()
 
-    for _ in range(5):
-        step()
-    torch.cuda.synchronize()
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        step()
-    torch.cuda.synchronize()
-    return steps / (time.perf_counter() - t0)
+    t = time_call(step, dev, warmup=5, runs=steps)
+    return Measured(t.hz, {**{k: v for k, v in t.to_json().items() if k != "hz"}, "precision": "fp32"})
 
 
-def measure() -> dict[str, float | None]:
+def measure() -> dict[str, object]:
+    from pipeline.bench import Measured
+
     export, kind = frustum_export_per_s()
+    threads = {"threads": torch.get_num_threads()}  # the CPU figures state torch's intra-op threads
     return {
         "frustum_export_per_s": export,
         "frustum_export_on_real_samples": 1.0 if kind == "real" else 0.0,
-        "fpointnet_infer_frustums_per_s_cpu": infer_frustums_per_s(**LIGHT_CPU),
+        "fpointnet_infer_frustums_per_s_cpu": Measured(infer_frustums_per_s(**LIGHT_CPU), threads),
         "fpointnet_cpu_width": LIGHT_CPU["width"],
         "fpointnet_cpu_n_points": float(LIGHT_CPU["n_points"]),
-        "fpointnet_infer_frustums_per_s_cpu_full": infer_frustums_per_s(**FULL),
-        "fpointnet_train_frustums_per_s_cpu": train_frustums_per_s_cpu(**LIGHT_CPU, threads=1),
-        "fpointnet_train_frustums_per_s_cpu_2threads": train_frustums_per_s_cpu(**LIGHT_CPU, threads=2),
-        "fpointnet_train_frustums_per_s_cpu_n1024": train_frustums_per_s_cpu(LIGHT_CPU["width"], 1024, 512,
-                                                                            threads=1, frustums=768),
+        "fpointnet_infer_frustums_per_s_cpu_full": Measured(infer_frustums_per_s(**FULL), threads),
+        "fpointnet_train_frustums_per_s_cpu": Measured(train_frustums_per_s_cpu(**LIGHT_CPU, threads=1),
+                                                       {"threads": 1}),
+        "fpointnet_train_frustums_per_s_cpu_2threads": Measured(train_frustums_per_s_cpu(**LIGHT_CPU, threads=2),
+                                                                {"threads": 2}),
+        "fpointnet_train_frustums_per_s_cpu_n1024": Measured(train_frustums_per_s_cpu(
+            LIGHT_CPU["width"], 1024, 512, threads=1, frustums=768), {"threads": 1}),
         "fpointnet_train_steps_per_s_gpu_b32": train_steps_per_s_gpu(),
     }

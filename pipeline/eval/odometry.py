@@ -12,20 +12,25 @@ means over segments are float64. Poses are 4 x 4 camera-0 poses in the first cam
 
 evo does not compute this metric (its RPE pairs, steps and normalises differently); this module computes it on
 evo's :class:`~evo.core.trajectory.PosePath3D`, aligns with evo's Umeyama (``PosePath3D.align``) and takes the
-absolute trajectory error from evo's :class:`~evo.core.metrics.APE`.
+absolute trajectory error from evo's :class:`~evo.core.metrics.APE`. Timestamped trajectories (TUM files) are
+paired with the ground truth by evo's own association (:func:`evo.core.sync.associate_trajectories`, nearest
+time within ``max_diff`` after ``offset``, as ``evo_ape``), see :func:`associate_by_time`. Several sequences are
+pooled as the devkit pools them (:func:`pool_sequences`): over all segments of all sequences.
+
+The module is pure: arrays and evo types in, results out; the files are read by
+:mod:`pipeline.eval.odometry_files`.
 """
 
 from __future__ import annotations
 
 import copy
-import os
 from dataclasses import dataclass
-from typing import Optional
+from typing import Mapping, Optional, Sequence
 
 import numpy as np
-from evo.core import metrics
+from evo.core import metrics, sync
 from evo.core.geometry import GeometryException
-from evo.core.trajectory import PosePath3D
+from evo.core.trajectory import PosePath3D, PoseTrajectory3D
 
 from pipeline.errors import DataError
 
@@ -103,7 +108,7 @@ class OdometryResult:
 
 # A wrong array shape or argument is a caller's error (ValueError); what a user's pose files can hold (non-finite
 # values, pose counts or frame indices that do not fit the ground truth, too few poses) is a DataError, which
-# evaluate_odometry_files ties to the estimate's file.
+# pipeline.eval.odometry_files ties to the estimate's file.
 def _check_poses(poses: np.ndarray, name: str) -> np.ndarray:
     poses = np.asarray(poses, dtype=np.float64)
     if poses.ndim != 3 or poses.shape[1:] != (4, 4):
@@ -225,11 +230,13 @@ def evaluate_odometry(traj_gt: PosePath3D, traj_est: PosePath3D, align: str = "n
 
     The inputs are not modified.
     """
-    return _evaluate(traj_gt, traj_est, align, est_frames)[0]
+    return evaluate_and_align(traj_gt, traj_est, align, est_frames)[0]
 
 
-def _evaluate(traj_gt: PosePath3D, traj_est: PosePath3D, align: str,
-              est_frames: Optional[np.ndarray]) -> tuple[OdometryResult, PosePath3D, PosePath3D]:
+def evaluate_and_align(traj_gt: PosePath3D, traj_est: PosePath3D, align: str = "none",
+                       est_frames: Optional[np.ndarray] = None) -> tuple[OdometryResult, PosePath3D, PosePath3D]:
+    """:func:`evaluate_odometry`, also returning the ground truth at the estimated frames and the aligned copy of
+    the estimate (for plots)."""
     gt = _to_array(traj_gt)
     if est_frames is None:
         if traj_est.num_poses != traj_gt.num_poses:
@@ -260,41 +267,89 @@ def _evaluate(traj_gt: PosePath3D, traj_est: PosePath3D, align: str,
     return result, ref, aligned
 
 
-# ----------------------------------------------------------------------------------------- files
-def read_trajectory(path: os.PathLike | str) -> tuple[PosePath3D, Optional[np.ndarray]]:
-    """Read a KITTI pose file as an evo trajectory.
+# ----------------------------------------------------------------------------------------- timestamps
+def associate_by_time(traj_gt: PoseTrajectory3D, traj_est: PoseTrajectory3D, max_diff_s: float = 0.01,
+                      offset_s: float = 0.0) -> tuple[PosePath3D, np.ndarray]:
+    """Pair a timestamped estimate with the ground truth's frames as ``evo_ape`` does.
 
-    The file is checked by :func:`pipeline.kitti.files.read_poses` (column count, numbers, finiteness; errors
-    name the file). 12-column files are then read by evo's KITTI reader (when evo refuses a file that passed the
-    check, e.g. for trailing spaces, the checked poses are used); 13-column files (leading frame index) become a
-    ``PosePath3D`` of their poses. Returns the trajectory and the frame indices (None for 12 columns).
+    evo's :func:`~evo.core.sync.associate_trajectories` (nearest time, ``max_diff`` [s], ``offset_2`` [s] added
+    to the estimate's stamps; the defaults are ``evo_ape``'s ``--t_max_diff`` and ``--t_offset``) keeps the
+    poses that have a partner; each kept estimated pose is then tied to the index of its partner among the
+    ground truth's frames, which the devkit's segments need.
+
+    Args:
+        traj_gt: ground truth, one pose per frame, timestamps increasing.
+        traj_est: estimate with timestamps (e.g. only the tracked frames).
+
+    Returns:
+        The associated estimated poses (M,) as a path and (M,) increasing ground-truth frame indices.
+        A :class:`DataError` when nothing associates or two estimated poses take the same frame. The inputs are
+        not modified.
     """
-    from evo.tools import file_interface
-
-    from pipeline.kitti.files import read_poses
-
-    pf = read_poses(path)
-    name = os.path.basename(os.fspath(path))
-    with open(path) as fh:
-        width = next((len(line.split()) for line in fh if line.strip()), 0)
-    if width == 12:
-        try:
-            return file_interface.read_kitti_poses_file(os.fspath(path)), None
-        except file_interface.FileInterfaceException:
-            return PosePath3D(poses_se3=list(pf.poses), name=name), None
-    return PosePath3D(poses_se3=list(pf.poses), name=name), pf.frame_ids
-
-
-def evaluate_odometry_files(gt_path: os.PathLike | str, est_path: os.PathLike | str,
-                            align: str = "none") -> tuple[OdometryResult, PosePath3D, PosePath3D]:
-    """Evaluate pose file ``est_path`` against ``gt_path``; returns the result, the ground truth and the aligned
-    estimate (for plots)."""
-    traj_gt, gt_ids = read_trajectory(gt_path)
-    if gt_ids is not None and not np.array_equal(gt_ids, np.arange(gt_ids.size)):
-        raise DataError("ground-truth poses must cover every frame 0..N-1", gt_path)
-    traj_est, est_ids = read_trajectory(est_path)
+    for traj, name in ((traj_gt, "ground-truth"), (traj_est, "estimated")):
+        if not isinstance(traj, PoseTrajectory3D):
+            raise ValueError(f"the {name} trajectory needs timestamps (a PoseTrajectory3D)")
+    stamps_gt = np.asarray(traj_gt.timestamps, dtype=np.float64)
+    if stamps_gt.size > 1 and not np.all(np.diff(stamps_gt) > 0):
+        raise DataError("ground-truth timestamps must increase")
     try:
-        result, _, aligned = _evaluate(traj_gt, traj_est, align, est_ids)
-    except DataError as e:
-        raise DataError(e.message, est_path) from None
-    return result, traj_gt, aligned
+        ref, est = sync.associate_trajectories(traj_gt, traj_est, max_diff=float(max_diff_s),
+                                               offset_2=float(offset_s))
+    except sync.SyncException as e:
+        raise DataError(f"no estimated pose associates with a ground-truth timestamp: {e}") from None
+    # evo returns copies reduced to the matched poses: the reference keeps the ground truth's own stamps
+    frames = np.searchsorted(stamps_gt, np.asarray(ref.timestamps, dtype=np.float64))
+    if np.any(np.diff(frames) <= 0):
+        dup = int(frames[1:][np.diff(frames) <= 0][0])
+        raise DataError(f"two estimated poses associate with ground-truth frame {dup} "
+                        f"(max_diff {max_diff_s} s); use a smaller max_diff")
+    return PosePath3D(poses_se3=list(np.asarray(est.poses_se3)), name=traj_est.name), frames.astype(np.int64)
+
+
+# ----------------------------------------------------------------------------------------- sequences
+@dataclass(frozen=True)
+class SequenceSetResult:
+    """Several sequences scored together, as the devkit's ``evaluate_odometry`` does for a results folder.
+
+    Attributes:
+        sequences: sequence name -> its :class:`OdometryResult` (the sequences that had an estimate).
+        missing: ground-truth sequences with no estimate (reported, not scored).
+        t_rel_pct: mean translation error over all segments of all scored sequences [%] (the devkit's
+            average: a sequence weighs by its number of segments; NaN when there is none).
+        r_rel_deg_per_100m: the same for the rotation error [deg / 100 m].
+        segments: number of segments pooled.
+    """
+
+    sequences: Mapping[str, OdometryResult]
+    missing: tuple[str, ...]
+    t_rel_pct: float
+    r_rel_deg_per_100m: float
+    segments: int
+
+    def as_report(self) -> dict:
+        """JSON layout of ``pipeline eval odometry --gt-dir``: per sequence :meth:`OdometryResult.as_report`
+        plus ``segments`` and ``poses``, the missing sequences and the pooled ``total``."""
+        def f(x):
+            return float(x) if np.isfinite(x) else None
+        return {
+            "sequences": {k: {**v.as_report(), "segments": len(v.segments), "poses": v.poses, "align": v.align,
+                              "scale": v.scale} for k, v in self.sequences.items()},
+            "missing": list(self.missing),
+            "total": {"t_rel_pct": f(self.t_rel_pct), "r_rel_deg_per_100m": f(self.r_rel_deg_per_100m),
+                      "segments": self.segments, "sequences": len(self.sequences),
+                      "average": "over all segments of all sequences (the devkit's)"},
+        }
+
+
+def pool_sequences(results: Mapping[str, OdometryResult], missing: Sequence[str] = ()) -> SequenceSetResult:
+    """The devkit's average over sequences: the mean over every segment of every sequence pooled (so a sequence
+    weighs by its number of segments, not 1 / sequences). ``results`` is kept in its order."""
+    t = [r.segments.t_err for r in results.values()]
+    r = [r.segments.r_err for r in results.values()]
+    t_all = np.concatenate(t) if t else np.zeros(0)
+    r_all = np.concatenate(r) if r else np.zeros(0)
+    if t_all.size:
+        t_rel, r_rel = float(t_all.mean() * 100.0), float(np.degrees(r_all.mean()) * 100.0)
+    else:
+        t_rel = r_rel = float("nan")
+    return SequenceSetResult(dict(results), tuple(missing), t_rel, r_rel, int(t_all.size))

@@ -196,7 +196,39 @@ def _times_rows(path: Path, n: int) -> None:
         raise DataError(f"{len(t)} timestamps, expected {n} (one per frame)", path)
 
 
-CHECKERS = {"object": _check_object, "depth_completion": _check_depth, "odometry": _check_odometry}
+def _check_raw(root: Path, rep: CheckReport) -> None:
+    """Each drive's calibration pair by its keys, scans by size, images by their header (one size per drive);
+    frames with an image but no scan (or the reverse) are counted, as KITTI itself ships a few."""
+    lay = layouts.RawLayout(root)
+    drives = lay.drives()
+    rep.counts["drives"] = len(drives)
+    for drive in drives:
+        frames = rep.attempt(lambda d=drive: lay.frames(d))
+        if frames is None:
+            continue
+        rep.attempt(lambda d=drive: kcalib.read_raw_calib(*lay.calib(d)))
+        rep.counts[f"{drive.name}: frames"] = len(frames)
+        no_scan = [f for f in frames if not f.velodyne.is_file()]
+        no_image = [f for f in frames if not f.image.is_file()]
+        if no_scan or no_image:
+            rep.counts[f"{drive.name}: without a scan"] = len(no_scan)
+            rep.counts[f"{drive.name}: without an image"] = len(no_image)
+            rep.notes.append(f"{drive.name}: {len(no_scan) + len(no_image)} frame(s) lack an image or a scan "
+                             f"(e.g. {(no_scan or no_image)[0].missing[0]}); pipeline complete skips them")
+        size = None
+        for f in frames:
+            if f.velodyne.is_file():
+                rep.attempt(lambda f=f: _velodyne_size(f.velodyne))
+            if f.image.is_file():
+                if size is None:
+                    info = rep.attempt(lambda f=f: _png(f.image, 8, (1, 3, 4)))
+                    size = (info.width, info.height) if info else None
+                else:
+                    rep.attempt(lambda f=f, size=size: _same_size(f.image, size, 8, (1, 3, 4)))
+
+
+CHECKERS = {"object": _check_object, "depth_completion": _check_depth, "odometry": _check_odometry,
+            "raw": _check_raw}
 
 
 def check_tree(path: PathLike) -> list[CheckReport]:

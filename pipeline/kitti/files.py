@@ -11,6 +11,8 @@ Units and frames, as KITTI ships them:
 - poses: 12 numbers a line, the 3 x 4 pose of camera 0 at frame i in the camera-0 frame of frame 0
   (some tools write a 13th, leading column with the frame index);
 - ``times.txt``: one timestamp in seconds a line;
+- TUM trajectories (evo's ``tum`` format, not a KITTI file): ``timestamp tx ty tz qx qy qz qw`` a line
+  (seconds, metres, unit quaternion x y z w), lines starting with ``#`` are comments;
 - F-PointNet's ``rgb_detection_*.txt``: ``path class_id score x1 y1 x2 y2`` (pixels), class 1 Pedestrian,
   2 Car, 3 Cyclist.
 
@@ -56,12 +58,13 @@ def format_float(x: float) -> str:
     return np.format_float_positional(x, unique=True, trim="-") if 1e-4 <= abs(x) < 1e8 else repr(x)
 
 
-def _parse_float_rows(path: Path, ncols: Sequence[int]) -> np.ndarray:
-    """Parse a whitespace table whose lines all have one of ``ncols`` columns (and the same count)."""
+def _parse_float_rows(path: Path, ncols: Sequence[int], comment: Optional[str] = None) -> np.ndarray:
+    """Parse a whitespace table whose lines all have one of ``ncols`` columns (and the same count); lines that
+    start with ``comment`` (when given) are skipped."""
     rows = []
     width = None
     for lineno, line in enumerate(path.read_text().splitlines(), 1):
-        if not line.strip():
+        if not line.strip() or (comment is not None and line.startswith(comment)):
             continue
         parts = line.split()
         if len(parts) not in ncols or (width is not None and len(parts) != width):
@@ -376,6 +379,86 @@ def read_times(path: PathLike) -> np.ndarray:
 def write_times(path: PathLike, times_s: np.ndarray) -> None:
     """Write ``times.txt`` in KITTI's ``%e`` style."""
     write_text_atomic(path, "".join(f"{t:.6e}\n" for t in np.asarray(times_s, dtype=np.float64)))
+
+
+# ----------------------------------------------------------------------------------------- TUM trajectories
+TUM_COLUMNS = 8
+
+
+@dataclass(frozen=True)
+class TumFile:
+    """Poses read from a TUM trajectory file (checked as :func:`read_tum_poses` says).
+
+    Attributes:
+        times_s: (N,) float64 timestamps [s], strictly increasing.
+        poses: (N, 4, 4) float64 homogeneous poses (rotation from the normalised quaternion).
+    """
+
+    times_s: np.ndarray
+    poses: np.ndarray
+
+
+def read_tum_poses(path: PathLike) -> TumFile:
+    """Read and check a TUM trajectory: 8 numbers a line (``#`` comments skipped), finite, timestamps strictly
+    increasing, non-zero quaternions. Every problem is a :class:`DataError` naming the file and line."""
+    path = _require_file(path)
+    arr = _parse_float_rows(path, (TUM_COLUMNS,), comment="#")
+    back = np.nonzero(np.diff(arr[:, 0]) <= 0)[0]
+    if back.size:
+        i = int(back[0])
+        raise DataError(f"timestamps must increase: {arr[i + 1, 0]!r} follows {arr[i, 0]!r} (data row {i + 2})",
+                        path)
+    norm = np.linalg.norm(arr[:, 4:8], axis=1)
+    if np.any(norm < 1e-12):
+        raise DataError(f"data row {int(np.argmax(norm < 1e-12)) + 1} holds a zero quaternion", path)
+    from evo.core.transformations import quaternion_matrix
+
+    poses = np.tile(np.eye(4), (arr.shape[0], 1, 1))
+    for i, (x, y, z, w) in enumerate(arr[:, 4:8] / norm[:, None]):
+        poses[i, :3, :3] = quaternion_matrix([w, x, y, z])[:3, :3]  # evo's convention: w first
+    poses[:, :3, 3] = arr[:, 1:4]
+    return TumFile(arr[:, 0].copy(), poses)
+
+
+def format_tum_poses(times_s: np.ndarray, poses: np.ndarray, header: Sequence[str] = ()) -> str:
+    """TUM trajectory text, ``timestamp tx ty tz qx qy qz qw`` a line (the quaternion of each rotation, by evo's
+    :func:`~evo.core.transformations.quaternion_from_matrix`, w >= 0), ``# ``-prefixed ``header`` lines first.
+
+    Args:
+        times_s: (N,) strictly increasing timestamps [s].
+        poses: (N, 4, 4) or (N, 3, 4) poses with orthonormal rotations [m].
+        header: comment lines (without the ``#``) that evo's reader skips.
+    """
+    from evo.core.transformations import quaternion_from_matrix
+
+    times_s = np.asarray(times_s, dtype=np.float64)
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.ndim != 3 or poses.shape[1:] not in ((3, 4), (4, 4)):
+        raise DataError(f"poses must be (N, 3, 4) or (N, 4, 4), got {poses.shape}")
+    if times_s.shape != (poses.shape[0],):
+        raise DataError(f"{poses.shape[0]} poses but {times_s.size} timestamps")
+    if times_s.size > 1 and not np.all(np.diff(times_s) > 0):
+        raise DataError("timestamps must increase")
+    lines = ["# " + h for h in header]
+    for t, p in zip(times_s, poses):
+        m = np.eye(4)
+        m[:3, :3] = p[:3, :3]
+        w, x, y, z = quaternion_from_matrix(m)
+        q = np.array([x, y, z, w]) * (-1.0 if w < 0 else 1.0)
+        lines.append(" ".join(repr(float(v)) for v in (t, *p[:3, 3], *q)))
+    return "".join(line + "\n" for line in lines)
+
+
+def write_tum_poses(path: PathLike, times_s: np.ndarray, poses: np.ndarray, header: Sequence[str] = ()) -> None:
+    """Write a TUM trajectory (:func:`format_tum_poses`) atomically."""
+    if not (np.isfinite(np.asarray(poses, dtype=np.float64)).all()
+            and np.isfinite(np.asarray(times_s, dtype=np.float64)).all()):
+        raise DataError("trajectory holds non-finite values", path)
+    try:
+        text = format_tum_poses(times_s, poses, header)
+    except DataError as e:
+        raise DataError(e.message, path) from None
+    write_text_atomic(path, text)
 
 
 # ----------------------------------------------------------------------------------------- 2D detections

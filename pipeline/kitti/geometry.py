@@ -93,6 +93,34 @@ def sparse_depth_from_scan(pts_velo: np.ndarray, calib: Calib, image_shape: tupl
     return out.reshape(H, W)
 
 
+def project_scan(scan: np.ndarray, calib: Calib, shape: tuple[int, int], cam: int = 2) -> np.ndarray:
+    """Sparse depth (H, W) float32 [m] of a Velodyne scan seen by camera ``cam`` (default 2, KITTI's left colour).
+
+    The public name of :func:`sparse_depth_from_scan` (the project's one projection, P[cam] @ R0_rect @
+    Tr_velo_to_cam): points more than 0.1 m in front of the camera that land inside the image, rounded to the
+    nearest pixel, the nearest return winning per pixel; 0 elsewhere. Depth is the point's z in camera ``cam``.
+
+    Args:
+        scan: (N, >=3) points [m] in the Velodyne frame (e.g. :func:`pipeline.kitti.files.read_velodyne`'s (N, 4)).
+        calib: the frame's :class:`~pipeline.kitti.calib.Calib` (object, odometry or raw calibration).
+        shape: (H, W) of the camera's image [px].
+        cam: camera index, 0..3.
+
+    Raises:
+        ValueError: a scan that is not (N, >=3) or not finite, a shape that is not two positive integers.
+    """
+    scan = _check_points(scan, "scan")
+    if not np.isfinite(scan[:, :3]).all():
+        raise ValueError("scan holds non-finite coordinates")
+    if len(shape) != 2 or not all(isinstance(n, (int, np.integer)) and n > 0 for n in shape):
+        raise ValueError(f"shape must be (H, W), two positive integers, got {tuple(shape)}")
+    if not isinstance(calib, Calib):
+        raise TypeError(f"calib must be a pipeline.kitti.calib.Calib, got {type(calib).__name__}")
+    if cam not in range(len(calib.P)):
+        raise ValueError(f"cam must be 0..{len(calib.P) - 1}, got {cam}")
+    return sparse_depth_from_scan(scan, calib, (int(shape[0]), int(shape[1])), cam)
+
+
 # ----------------------------------------------------------------------------------------- boxes
 def rotation_y(angle: np.ndarray) -> np.ndarray:
     """Rotation matrices (N, 3, 3) about the camera y axis (KITTI's rotation_y)."""

@@ -1,6 +1,6 @@
 """KITTI dataset trees: list frames and return their paths. Nothing here reads file contents.
 
-Three layouts, as KITTI ships them:
+Four layouts, as KITTI ships them:
 
 - **object**: ``training|testing/{image_2,image_3,velodyne,calib,label_2}/NNNNNN.*`` and
   ``ImageSets/{train,val,trainval,test}.txt``;
@@ -9,7 +9,10 @@ Three layouts, as KITTI ships them:
   KITTI raw: looked up in the drive folder itself (``<drive>_sync/image_02/data/``,
   ``<drive>_sync/calib_{cam_to_cam,velo_to_cam}.txt``), then in ``<root>/raw/<date>/``. The synthetic world
   also writes the fully dense truth to ``proj_depth/dense/image_02/``;
-- **odometry**: ``sequences/XX/{image_2,image_3,velodyne,calib.txt,times.txt}`` and ``poses/XX.txt``.
+- **odometry**: ``sequences/XX/{image_2,image_3,velodyne,calib.txt,times.txt}`` and ``poses/XX.txt``;
+- **raw** (synced drives as downloaded): ``<date>/<date>_drive_<NNNN>_sync/{image_02,velodyne_points}/data/
+  <10-digit>.{png,bin}`` with ``<date>/calib_{cam_to_cam,velo_to_cam}.txt`` (or those inside the drive folder);
+  the root is one drive folder, one date folder or a folder of date folders.
 
 A missing folder or file that a layout needs raises :class:`~pipeline.errors.DataError` naming it.
 """
@@ -17,6 +20,7 @@ A missing folder or file that a layout needs raises :class:`~pipeline.errors.Dat
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Optional
@@ -26,7 +30,8 @@ from pipeline.fsutil import is_listed, list_files
 from pipeline.kitti.files import read_id_list
 
 PathLike = os.PathLike | str
-LayoutKind = Literal["object", "depth_completion", "odometry"]
+LayoutKind = Literal["object", "depth_completion", "odometry", "raw"]
+RAW_DATE = re.compile(r"\d{4}_\d{2}_\d{2}")  # a raw date folder, e.g. 2011_09_26
 
 
 def _require_dir(path: Path, what: str) -> Path:
@@ -263,9 +268,96 @@ class OdometryLayout:
                                 poses=poses if poses.is_file() else None)
 
 
+# ----------------------------------------------------------------------------------------- raw
+@dataclass(frozen=True)
+class RawFrame:
+    """Paths of one KITTI raw frame: camera image and Velodyne scan (either may be absent on disk), and the drive's
+    calibration pair (cam_to_cam, velo_to_cam). ``name`` is ``<drive>/<frame>``, unique across dates."""
+
+    name: str
+    image: Path
+    velodyne: Path
+    calib: tuple[Path, Path]
+
+    @property
+    def drive(self) -> str:
+        return self.name.split("/", 1)[0]
+
+    @property
+    def frame(self) -> str:
+        return self.name.split("/", 1)[1]
+
+    @property
+    def missing(self) -> list[Path]:
+        """The frame's image and scan files that are not on disk."""
+        return [p for p in (self.image, self.velodyne) if not p.is_file()]
+
+
+class RawLayout:
+    """KITTI raw synced drives (``<date>_drive_<NNNN>_sync``): one drive folder, one date folder, or a folder of
+    date folders (named ``YYYY_MM_DD``). Each drive's calibration files are looked up in the drive folder, then in the folder above it."""
+
+    CALIB_FILES = ("calib_cam_to_cam.txt", "calib_velo_to_cam.txt")
+    SCANS = "velodyne_points/data"
+
+    def __init__(self, root: PathLike, camera: str = "image_02"):
+        self.root = Path(root)
+        self.camera = camera
+        _require_dir(self.root, "raw dataset")
+        if not self.drives():
+            raise DataError(f"raw dataset has no drive folder (<date>_drive_<NNNN>_sync with {self.camera}/data or "
+                            f"{self.SCANS})", self.root)
+
+    @classmethod
+    def is_drive(cls, path: PathLike, camera: str = "image_02") -> bool:
+        """A raw drive folder: image or scan ``data`` folders, and no ``proj_depth`` (a depth-completion drive)."""
+        p = Path(path)
+        return (not (p / "proj_depth").is_dir() and is_listed(p)
+                and ((p / cls.SCANS).is_dir() or (p / camera / "data").is_dir()))
+
+    def _drives_in(self, folder: Path) -> list[Path]:
+        return sorted(d for d in folder.glob("*_sync") if self.is_drive(d, self.camera))
+
+    def drives(self) -> list[Path]:
+        """The drive folders: the root itself, the root's ``*_sync`` folders, or those of its date folders."""
+        if self.is_drive(self.root, self.camera):
+            return [self.root]
+        found = self._drives_in(self.root)
+        if found:
+            return found
+        dates = sorted(d for d in self.root.iterdir() if d.is_dir() and RAW_DATE.fullmatch(d.name))
+        return [d for date in dates for d in self._drives_in(date)]
+
+    def calib(self, drive: PathLike) -> tuple[Path, Path]:
+        """The drive's (cam_to_cam, velo_to_cam) files; DataError naming the first one found in neither place."""
+        drive = Path(drive)
+        out = []
+        for name in self.CALIB_FILES:
+            cands = (drive / name, drive.parent / name)
+            found = next((c for c in cands if c.is_file()), None)
+            if found is None:
+                raise DataError(f"raw calibration file not found (looked in the drive folder {drive.name} and the "
+                                "folder above it)", cands[1])
+            out.append(found)
+        return out[0], out[1]
+
+    def frames(self, drive: PathLike) -> list[RawFrame]:
+        """Every frame of ``drive`` that has an image or a scan (sorted by frame number); check ``missing``."""
+        drive = Path(drive)
+        image_dir, scan_dir = drive / self.camera / "data", drive / self.SCANS
+        stems = set()
+        for d, pattern in ((image_dir, "*.png"), (scan_dir, "*.bin")):
+            if d.is_dir():
+                stems.update(p.stem for p in list_files(d, pattern))
+        calib = self.calib(drive)
+        return [RawFrame(f"{drive.name}/{s}", image_dir / f"{s}.png", scan_dir / f"{s}.bin", calib)
+                for s in sorted(stems)]
+
+
 # ----------------------------------------------------------------------------------------- detection
 def detect_layout(path: PathLike) -> LayoutKind:
-    """Which KITTI layout ``path`` holds: ``object``, ``depth_completion`` or ``odometry``."""
+    """Which KITTI layout ``path`` holds: ``object``, ``depth_completion``, ``odometry`` or ``raw`` (a drive folder,
+    a date folder of drives or a folder of date folders: a few ``is_dir`` calls)."""
     p = Path(path)
     if not p.is_dir():
         raise DataError("not a folder", p)
@@ -275,8 +367,13 @@ def detect_layout(path: PathLike) -> LayoutKind:
         return "depth_completion"
     if (p / "sequences").is_dir() or (p / "poses").is_dir():
         return "odometry"
+    try:
+        RawLayout(p)
+        return "raw"
+    except DataError:
+        pass
     raise DataError("no KITTI layout recognised (expected training/ or testing/, train/ or val/, "
-                    "or sequences/ or poses/)", p)
+                    "sequences/ or poses/, or raw <date>_drive_<NNNN>_sync folders)", p)
 
 
 def find_layout(root: PathLike, kind: LayoutKind) -> Path:

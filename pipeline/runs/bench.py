@@ -25,7 +25,9 @@ def run(args: argparse.Namespace) -> int:
     machine = this_machine()
     records = run_benchmarks(args.out, args.only, machine=machine)
     summary = {"machine": dataclasses.asdict(machine),
-               "figures": {name: {"value": r.value, "device": r.device} for name, r in sorted(records.items())},
+               "figures": {name: {"value": r.value, "device": r.device, **({"details": dict(r.details)} if r.details
+                                                                           else {})}
+                           for name, r in sorted(records.items())},
                "written": [str(args.out), str(history_path(args.out))]}
     print(json.dumps(summary, indent=2))
     return 0

@@ -9,13 +9,24 @@ the GT's path below the split folder), scores pseudo depth, dense and dense + PP
   devkit's hole filling for ``pseudo`` and ``dense``; ``dense_pp`` is scored on the pixels it keeps (filling
   would put the removed pixels back), as the paper's post-processing table, with ``gt_kept_pct``;
 - ``rmse_gt_plus_mm`` and ``rmse_edge_mm``: the paper's metrics against GT+ (GT + rectified sparse);
-- ``density``: share of image pixels with a value; ``fps``: frames per second of the whole method
-  (pseudo depth, rectification, network, post-processing) on this machine.
+- ``density``: share of image pixels with a value.
+
+``--backend onnxruntime --weights MODEL.onnx`` runs the network on onnxruntime (a model of ``pipeline export
+onnx``) instead of torch; ``summary.json`` (``"backend"``), ``summary.md`` and the prediction stage's identity
+(``settings.backend``, for any backend but torch) say which ran.
+
+Speed is not a per-frame score (frames run in cold processes, in workers, on other machines with ``--shard``):
+``summary.json``'s ``speed`` block is measured apart by the process that writes the summary
+(:mod:`pipeline.runs.completion_speed`): frames per second on the split's first frame, network only and end to end
+(pseudo depth, rectification and post-processing on the CPU included), fp32 and bf16 (``None`` with a reason where
+bf16 cannot run), after a warm-up, CUDA synchronised before each clock read, with the device's name and torch's
+thread count (``--speed-runs``).
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,9 +56,15 @@ def register(groups) -> None:
     r = groups["run"].add_parser("completion", help="predict a split, score it, write tables and figures")
     add_run_args(r)
     r.add_argument("--split", default="val", help="split of the depth-completion tree (default val)")
-    r.add_argument("--weights", type=Path, default=None, help="checkpoint (default: the shipped weights)")
+    r.add_argument("--weights", type=Path, default=None,
+                   help="checkpoint (default: the shipped weights); with --backend onnxruntime an exported .onnx")
+    r.add_argument("--backend", choices=("torch", "onnxruntime"), default="torch",
+                   help="runtime of the network: torch (a .pt checkpoint) or onnxruntime (a model written by "
+                   "`pipeline export onnx`; default %(default)s)")
     r.add_argument("--max-frames", type=positive_int, default=None, help="only the first N frames (quick looks)")
     r.add_argument("--export-clouds", action="store_true", help="write each frame's cloud (dense / dense_pp) as .ply")
+    r.add_argument("--speed-runs", type=int, default=None, metavar="N",
+                   help="timed calls per speed figure after the warm-up (default 5; 0: no speed figures)")
     r.set_defaults(func=run_predict)
 
 
@@ -99,8 +116,9 @@ def run_train(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------------------- prediction
 
 def score_frame(gt: np.ndarray, rectified: np.ndarray, pseudo: np.ndarray, pseudo_gt_m: np.ndarray,
-                preds: dict[str, np.ndarray], seconds: dict[str, float]) -> dict[str, dict[str, float]]:
-    """Per-method metrics of one frame (see the module docstring); all inputs (H, W) [m]."""
+                preds: dict[str, np.ndarray], seconds: Optional[dict[str, float]] = None) -> dict[str, dict[str, float]]:
+    """Per-method metrics of one frame (see the module docstring); all inputs (H, W) [m]; with ``seconds``
+    (per method) also ``fps``."""
     from pipeline.completion.rectify import gt_plus
     from pipeline.eval.depth import density, depth_errors, rmse_edge, rmse_gt_plus
 
@@ -117,7 +135,8 @@ def score_frame(gt: np.ndarray, rectified: np.ndarray, pseudo: np.ndarray, pseud
         rep["rmse_gt_plus_mm"] = 1e3 * rmse_gt_plus(pred, gtp)
         rep["rmse_edge_mm"] = 1e3 * rmse_edge(pred, gtp, pseudo_gt_m)
         rep["density"] = density(pred)
-        rep["fps"] = 1.0 / max(seconds[name], 1e-9)
+        if seconds is not None:
+            rep["fps"] = 1.0 / max(seconds[name], 1e-9)
         out[name] = rep
     return out
 
@@ -133,11 +152,15 @@ class PredictJob:
     export_clouds: bool
     pp_mode: str
     pp_threshold_m: float
+    backend: str = "torch"
 
     def settings(self) -> dict:
         """What changes the bytes of the predictions (the weights' hash and the data root are kept apart; the
         clouds are outputs of their own: a frame without them is redone when they are asked for)."""
-        return {"device": self.device, "pp": [self.pp_mode, self.pp_threshold_m]}
+        s = {"device": self.device, "pp": [self.pp_mode, self.pp_threshold_m]}
+        if self.backend != "torch":  # (torch runs keep the identity they had before backends existed)
+            s["backend"] = self.backend
+        return s
 
     def key(self, item) -> str:
         return item[0]
@@ -158,26 +181,37 @@ class PredictJob:
         return predict_frame(self, item)
 
 
+@functools.lru_cache(maxsize=1)
+def backend_completer(weights: str, backend: str, device: str):
+    """The completer of ``weights`` run by ``backend``, loaded once per process
+    (:func:`pipeline.completion.backends.load_completer`; per-frame workers call this per frame)."""
+    from pipeline.completion.backends import load_completer
+
+    return load_completer(weights, backend, device)
+
+
+def job_completer(job: PredictJob):
+    """The completer ``job`` predicts with, in this process."""
+    return backend_completer(job.weights, job.backend, job.device)
+
+
 def predict_frame(job: PredictJob, item: tuple[str, object]) -> dict:
     """Predict, write and score one frame; returns its metrics (kept in the frame's stage record)."""
     from pipeline.completion.dataset import load_frame
     from pipeline.completion.postprocess import pp_threshold
     from pipeline.completion.rectify import rectify
     from pipeline.kitti.files import write_depth_png
-    from pipeline.runs.depth_maps import completer
-
     rel, frame = item
-    comp = completer(job.weights, job.device)
+    comp = job_completer(job)
     rgb, sparse, gt = load_frame(frame)
     if gt is None:
         raise DataError("frame has no ground truth to score", frame.sparse)
     res = comp(rgb, sparse, gt, pp_threshold=pp_threshold(job.pp_mode, job.pp_threshold_m))
     inputs = res.inputs
     rect_for_gtp = inputs.sparse_in if comp.rectification else rectify(sparse, inputs.pseudo, comp.rectify_threshold_m)
-    t_prep, t_net = res.seconds_prepare, res.seconds
-    seconds = {"pseudo": t_prep, "dense": t_prep + t_net, "dense_pp": t_prep + t_net + res.seconds_pp}
+    # no per-frame timings in the scores: they would mix cold and warm frames (see the speed block)
     metrics = score_frame(gt, rect_for_gtp, inputs.pseudo, inputs.pseudo_gt,
-                          {"pseudo": inputs.pseudo, "dense": res.dense, "dense_pp": res.dense_pp}, seconds)
+                          {"pseudo": inputs.pseudo, "dense": res.dense, "dense_pp": res.dense_pp})
     root = Path(job.pred_root)
     write_depth_png(root / "dense" / rel, res.dense)
     write_depth_png(root / "dense_pp" / rel, res.dense_pp)
@@ -233,30 +267,36 @@ def summarise(per_frame: list[dict], methods=METHODS) -> dict[str, dict[str, flo
     return out
 
 
-def markdown_table(summary: dict, data_label: str, paper: Optional[dict] = None) -> str:
-    """summary.md of ``run completion``: one row per method (means over frames), the paper's row below."""
+def markdown_table(summary: dict, data_label: str, paper: Optional[dict] = None, speed: Optional[dict] = None,
+                   backend: Optional[str] = None) -> str:
+    """summary.md of ``run completion``: one row per method (means over frames), the paper's row below; with
+    ``speed`` (the summary's speed block) its table after; with ``backend`` the runtime that ran the network."""
     from pipeline.report import markdown_table as table
 
-    cols = ("rmse_mm", "mae_mm", "irmse_per_km", "imae_per_km", "rmse_gt_plus_mm", "rmse_edge_mm", "density", "fps")
+    cols = ("rmse_mm", "mae_mm", "irmse_per_km", "imae_per_km", "rmse_gt_plus_mm", "rmse_edge_mm", "density")
     rows = [[m, *(f"{vals[c]:.4g}" if c in vals else "-" for c in cols)] for m, vals in summary.items()]
     if paper:
         rows.append(["paper: DenseLiDAR, KITTI val (Table 3)", *(f"{paper[c]:.2f}" if c in paper else "-" for c in cols)])
-    lines = [f"Data: {data_label}", "", table(["method", *cols], rows)]
+    lines = [f"Data: {data_label}"] + ([f"Network run by: {backend}"] if backend else []) + [
+        "", table(["method", *cols], rows)]
     if "dense_pp" in summary and "gt_kept_pct" in summary["dense_pp"]:
         lines += ["", f"dense_pp is scored on the pixels it keeps: {summary['dense_pp']['gt_kept_pct']:.2f}% of the GT "
                   "pixels (no hole filling)."]
+    if speed is not None:
+        from pipeline.runs.completion_speed import speed_markdown
+
+        lines += ["", speed_markdown(speed).rstrip("\n")]
     return "\n".join(lines) + "\n"
 
 
 def write_figures(out: Path, item: tuple[str, object], job: PredictJob) -> None:
     from pipeline.completion.dataset import load_frame
     from pipeline.completion.postprocess import pp_threshold
-    from pipeline.runs.depth_maps import completer
     from pipeline.viz import save_depth_panels
 
     rel, frame = item
     rgb, sparse, gt = load_frame(frame)
-    res = completer(job.weights, job.device)(rgb, sparse, gt, pp_threshold=pp_threshold(job.pp_mode,
+    res = job_completer(job)(rgb, sparse, gt, pp_threshold=pp_threshold(job.pp_mode,
                                                                                        job.pp_threshold_m))
     inputs, dense, pp = res.inputs, res.dense, res.dense_pp
     err = np.where(gt > 0, dense - gt, np.nan)
@@ -281,12 +321,16 @@ def run_predict(args: argparse.Namespace) -> int:
 
     cfg = experiment_config(args)
     src = data_for(args, cfg)
+    backend = getattr(args, "backend", "torch")
+    if backend == "onnxruntime" and args.weights is None:
+        raise DataError("--backend onnxruntime needs --weights MODEL.onnx (write one with `pipeline export onnx "
+                        "--weights CHECKPOINT --out MODEL.onnx`)")
     weights = completion_weights(cfg.completion, args.weights)
     out = args.out / "completion" / args.split
     setup_run_log(out)
     items = frame_items(src.root, args.split)[: args.max_frames]
     job = PredictJob(str(weights), cfg.completion.device, str(out / "pred"), str(src.root), args.export_clouds,
-                     cfg.completion.pp_mode, cfg.completion.pp_threshold_m)
+                     cfg.completion.pp_mode, cfg.completion.pp_threshold_m, backend)
     res = prediction_stage(job, src.root).run(job, items, key=job.key, inputs=job.inputs, outputs=job.outputs,
                                               workers=args.workers, shard=args.shard,
                                               desc=f"completion {args.split}")
@@ -294,11 +338,14 @@ def run_predict(args: argparse.Namespace) -> int:
         print(f"shard {args.shard} done; {res.missing} frames of other shards still to predict")
         return 0
     per_frame = [res.records[job.key(it)] for it in items]
+    from pipeline.runs.completion_speed import DEFAULT_RUNS, run_speed
+    speed = run_speed(job_completer(job), items[0],
+                      DEFAULT_RUNS if args.speed_runs is None else args.speed_runs)
     summary = {"data": src.label, "split": args.split, "frames": len(items), "weights": str(weights),
-               "methods": summarise(per_frame)}
+               "backend": backend, "methods": summarise(per_frame), "speed": speed}
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-    write_text_atomic(out / "summary.md", markdown_table(summary["methods"], src.label, PAPER_VAL))
+    write_text_atomic(out / "summary.md", markdown_table(summary["methods"], src.label, PAPER_VAL, speed, backend))
     write_figures(out, items[0], job)
-    print(markdown_table(summary["methods"], src.label, PAPER_VAL))
+    print(markdown_table(summary["methods"], src.label, PAPER_VAL, speed, backend))
     print(f"summary: {out / 'summary.json'}")
     return 0

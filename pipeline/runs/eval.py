@@ -11,6 +11,7 @@ import json
 import math
 from pathlib import Path
 
+from pipeline.errors import DataError
 from pipeline.fsutil import write_text_atomic
 
 
@@ -38,17 +39,38 @@ def register(groups) -> None:
     p.add_argument("--json", type=Path, metavar="FILE", help="write the report as JSON")
     p.set_defaults(func=run_detection)
 
-    p = g.add_parser("odometry", help="KITTI odometry t_rel / r_rel and evo APE of a pose file",
+    p = g.add_parser("odometry", help="KITTI odometry t_rel / r_rel and evo APE of pose files (KITTI or TUM)",
                      description="The odometry devkit's t_rel / r_rel (segments of 100..800 m) and evo's APE of "
-                     "an estimated KITTI pose file against ground truth.")
-    p.add_argument("--gt", type=Path, required=True, metavar="POSES", help="ground-truth pose file")
-    p.add_argument("--est", type=Path, required=True, metavar="POSES",
-                   help="estimated pose file (12 columns, or 13 with a leading frame index)")
+                     "an estimated trajectory against ground truth: one pose file (--gt, --est) or every sequence "
+                     "of a results folder (--gt-dir, --est-dir; files XX.txt matched by name, a sequence without "
+                     "an estimate reported as missing, the average over all segments of all sequences as the "
+                     "devkit's). KITTI files pair with the ground truth by frame, TUM files by timestamp with "
+                     "evo's association.")
+    p.add_argument("--gt", type=Path, metavar="POSES", help="ground-truth pose file")
+    p.add_argument("--est", type=Path, metavar="POSES",
+                   help="estimated pose file (KITTI: 12 columns, or 13 with a leading frame index; TUM: "
+                   "timestamp tx ty tz qx qy qz qw)")
+    p.add_argument("--gt-dir", type=Path, metavar="DIR", help="folder of ground-truth files XX.txt (KITTI poses/)")
+    p.add_argument("--est-dir", type=Path, metavar="DIR", help="folder of estimates named like the ground truth")
+    p.add_argument("--format", dest="fmt", choices=("kitti", "tum"), default="kitti",
+                   help="the estimate's format (default kitti)")
+    p.add_argument("--gt-format", choices=("kitti", "tum"), default=None,
+                   help="the ground truth's format (default: kitti with --times, else --format)")
+    p.add_argument("--times", type=Path, metavar="PATH",
+                   help="timestamps of a KITTI ground truth, needed to pair a TUM estimate with it: the sequence's "
+                   "times.txt (with --gt), or a folder with XX/times.txt or XX.txt (with --gt-dir, e.g. KITTI's "
+                   "sequences/)")
+    p.add_argument("--t-max-diff", "--t_max_diff", dest="t_max_diff", type=float, default=0.01, metavar="S",
+                   help="evo's maximum timestamp difference for the association of a TUM estimate (default 0.01 s)")
+    p.add_argument("--t-offset", "--t_offset", dest="t_offset", type=float, default=0.0, metavar="S",
+                   help="evo's constant offset added to the estimate's timestamps for the association (default 0)")
     p.add_argument("--align", choices=("none", "se3", "sim3"), default="none",
                    help="Umeyama alignment of the estimate before scoring (default: none, as the devkit)")
     p.add_argument("--json", type=Path, metavar="FILE", help="write the report as JSON")
+    p.add_argument("--md", type=Path, metavar="FILE", help="write the table as markdown")
     p.add_argument("--plots", type=Path, metavar="DIR",
-                   help="write per_length.png (devkit-style errors per length) and trajectory.png there")
+                   help="write per_length.png (devkit-style errors per length) and trajectory.png there "
+                   "(in DIR/XX/ per sequence with --gt-dir)")
     p.set_defaults(func=run_odometry)
 
 
@@ -92,23 +114,94 @@ def run_detection(args: argparse.Namespace) -> int:
     return 0
 
 
+def _odometry_inputs(args: argparse.Namespace) -> str:
+    """``file`` or ``dir`` mode from the given paths; a DataError for any other combination."""
+    single = (args.gt, args.est)
+    folders = (args.gt_dir, args.est_dir)
+    if all(x is not None for x in single) and all(x is None for x in folders):
+        return "file"
+    if all(x is not None for x in folders) and all(x is None for x in single):
+        return "dir"
+    raise DataError("eval odometry takes --gt and --est (one pose file) or --gt-dir and --est-dir (a results "
+                    "folder), not a mix")
+
+
+def _plot_odometry(res, traj_gt, traj_est, folder: Path) -> None:
+    from pipeline.eval.plots import plot_per_length_errors, plot_trajectories
+
+    plot_per_length_errors(res, folder / "per_length.png")
+    plot_trajectories([traj_gt, traj_est], ["ground truth", f"estimate ({res.align})"], folder / "trajectory.png")
+
+
+def _num(x: float, digits: int = 4) -> str:
+    return f"{x:.{digits}f}" if math.isfinite(x) else "n/a"
+
+
+def odometry_file_table(res) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of one estimate's per-length table (the devkit's lengths, then the pooled mean)."""
+    head = ["length [m]", "segments", "t_err [%]", "r_err [deg/100m]"]
+    rows = [[str(length), str(v.segments), _num(v.t_rel_pct), _num(v.r_rel_deg_per_100m)]
+            for length, v in res.per_length.items()]
+    rows.append(["all (t_rel, r_rel)", str(len(res.segments)), _num(res.t_rel_pct), _num(res.r_rel_deg_per_100m)])
+    return head, rows
+
+
+def odometry_dir_table(res) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of the devkit's per-sequence table: each sequence's t_rel / r_rel, the missing ones, and
+    the average over all segments of all sequences."""
+    head = ["sequence", "poses", "segments", "t_rel [%]", "r_rel [deg/100m]", "APE RMSE [m]"]
+    names = sorted(set(res.sequences) | set(res.missing))
+    rows = []
+    for name in names:
+        if name in res.missing:
+            rows.append([name, "missing", "", "", "", ""])
+            continue
+        r = res.sequences[name]
+        rows.append([name, str(r.poses), str(len(r.segments)), _num(r.t_rel_pct), _num(r.r_rel_deg_per_100m),
+                     _num(r.ape_rmse_m)])
+    rows.append([f"all ({len(res.sequences)} scored)", "", str(res.segments), _num(res.t_rel_pct),
+                 _num(res.r_rel_deg_per_100m), ""])
+    return head, rows
+
+
 def run_odometry(args: argparse.Namespace) -> int:
-    from pipeline.eval.odometry import evaluate_odometry_files
+    from pipeline.eval.odometry_files import evaluate_odometry_dirs, evaluate_odometry_files
+    from pipeline.report import markdown_table
 
-    res, traj_gt, traj_est = evaluate_odometry_files(args.gt, args.est, args.align)
-    print(f"poses: {res.poses}, segments: {len(res.segments)}, align: {res.align}"
-          + (f" (scale {res.scale:.6f})" if res.align == "sim3" else ""))
-    print(f"{'length [m]':>10} {'segments':>9} {'t_err [%]':>10} {'r_err [deg/100m]':>17}")
-    for length, v in res.per_length.items():
-        print(f"{length:>10} {v.segments:>9} {v.t_rel_pct:>10.4f} {v.r_rel_deg_per_100m:>17.4f}")
-    print(f"t_rel [%]          : {res.t_rel_pct:.4f}")
-    print(f"r_rel [deg/100m]   : {res.r_rel_deg_per_100m:.4f}")
-    print(f"APE RMSE [m] (evo) : {res.ape_rmse_m:.4f}")
+    mode = _odometry_inputs(args)
+    opts = dict(align=args.align, fmt=args.fmt, gt_fmt=args.gt_format, max_diff_s=args.t_max_diff,
+                offset_s=args.t_offset)
+    if mode == "file":
+        res, traj_gt, traj_est = evaluate_odometry_files(args.gt, args.est, times_path=args.times, **opts)
+        head, rows = odometry_file_table(res)
+        title = (f"poses: {res.poses}, segments: {len(res.segments)}, align: {res.align}"
+                 + (f" (scale {res.scale:.6f})" if res.align == "sim3" else ""))
+        report = res.as_report()
+    else:
+        res, trajs = evaluate_odometry_dirs(args.gt_dir, args.est_dir, times_dir=args.times, **opts)
+        head, rows = odometry_dir_table(res)
+        title = (f"sequences: {len(res.sequences)} scored, {len(res.missing)} missing"
+                 + (f" ({', '.join(res.missing)})" if res.missing else "") + f", align: {args.align}; "
+                 "all = mean over all segments of all sequences (the devkit's average)")
+        report = res.as_report()
+    print(title)
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
+    for line in [head] + rows:
+        print("  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(line, widths))))
+    if mode == "file":
+        print(f"t_rel [%]          : {res.t_rel_pct:.4f}")
+        print(f"r_rel [deg/100m]   : {res.r_rel_deg_per_100m:.4f}")
+        print(f"APE RMSE [m] (evo) : {res.ape_rmse_m:.4f}")
+    else:
+        print(f"t_rel [%] (all)        : {_num(res.t_rel_pct)}")
+        print(f"r_rel [deg/100m] (all) : {_num(res.r_rel_deg_per_100m)}")
     if args.plots is not None:
-        from pipeline.eval.plots import plot_per_length_errors, plot_trajectories
-
-        plot_per_length_errors(res, args.plots / "per_length.png")
-        plot_trajectories([traj_gt, traj_est], ["ground truth", f"estimate ({res.align})"],
-                          args.plots / "trajectory.png")
-    _write_json(args.json, res.as_report())
+        if mode == "file":
+            _plot_odometry(res, traj_gt, traj_est, args.plots)
+        else:
+            for name, (traj_gt, traj_est) in trajs.items():
+                _plot_odometry(res.sequences[name], traj_gt, traj_est, args.plots / name)
+    _write_json(args.json, report)
+    if args.md is not None:
+        write_text_atomic(args.md, f"# KITTI odometry errors\n\n{title}\n\n{markdown_table(head, rows)}\n")
     return 0

@@ -13,11 +13,18 @@ For ``--seq XX`` of an odometry tree (default: the embedded synthetic world), wi
    the project's own DBoW2 vocabulary, built once from the data's images and cached in ``<out>/cache/slam``
    (:mod:`slam.vocabulary`; nothing is downloaded).
 3. **Runs**: ``slam.runs`` independent ORB-SLAM3 runs per mode, each in a child process
-   (:func:`slam.orbslam.run_many`), trajectories in KITTI format (camera 0, anchored at the ground truth of
-   their first frame) in ``O/<mode>/run_<k>.txt``; a mode is a cached stage too.
+   (:func:`slam.orbslam.run_many`), trajectories of camera 0, anchored at the ground truth of their first
+   frame, in two files that evo's CLI reads as they are (:func:`slam.orbslam.write_trajectory_files`):
+   ``O/<mode>/run_<k>.txt`` (KITTI, 12 columns, one row per frame; a frame ORB-SLAM lost holds the last
+   tracked pose, so ``evo_ape kitti poses/XX.txt run_<k>.txt`` works) and ``O/<mode>/run_<k>.tum`` (TUM, the
+   tracked frames only at their ``times.txt`` timestamps; ``evo_ape tum`` associates them); a mode is a
+   cached stage too.
 4. **Scoring** of each run that did not fail with the KITTI odometry devkit's t_rel / r_rel
-   (:mod:`pipeline.eval.odometry`): monocular after a Sim(3) alignment (its scale is unobservable), the
-   others without alignment.
+   (:mod:`pipeline.eval.odometry`) on the TUM file, paired with the ground truth by timestamp: only segments
+   whose first and last frames were tracked count, so no held pose enters t_rel (lost tracking shows in the
+   tracked share and fails a run beyond ``slam.max_lost_frac``). The same number comes from
+   ``pipeline eval odometry --gt poses/XX.txt --times sequences/XX/times.txt --format tum --est run_<k>.tum``.
+   Monocular after a Sim(3) alignment (its scale is unobservable), the others without alignment.
 
 Outputs: ``O/summary.json`` (per mode: runs, failures, t_rel / r_rel mean and std over the runs that did not
 fail, tracked share of frames, matched map points and tracking rate, both averaged over every run),
@@ -69,7 +76,8 @@ def register(groups) -> None:
         description="Run ORB-SLAM3 (pyorbslam3) monocular, stereo and RGB-D with sparse, pseudo or DenseLiDAR "
         "depth on one odometry sequence, N runs per mode, scored with the KITTI odometry devkit's t_rel / "
         "r_rel (monocular after Sim(3) alignment). Writes <out>/slam/<seq>/summary.{json,md}, runs.json, "
-        "trajectories (run_<k>.txt per mode) and figures.")
+        "trajectories (run_<k>.txt in KITTI's and run_<k>.tum in TUM's format per mode, both read by evo's CLI) "
+        "and figures.")
     add_run_args(p)
     p.add_argument("--seq", required=True, help="odometry sequence, e.g. 00")
     p.add_argument("--modes", default=None, metavar="M1,M2",
@@ -151,6 +159,7 @@ class SequenceInputs:
     seq_dir: Path
     calib_path: Path
     poses_path: Path
+    times_path: Path
     frame_ids: np.ndarray
     times_s: np.ndarray
     width: int
@@ -199,7 +208,8 @@ def sequence_inputs(root: Path, seq: str, max_frames: Optional[int] = None) -> S
     ids = np.arange(n, dtype=np.int64)
     _require_frames(s.image_dir(2), ids, ".png", "colour images (image_2)")
     info = read_png_info(s.image(2, 0))
-    return SequenceInputs(seq, s.root, s.calib, s.poses, ids, times[:n], info.width, info.height, pf.poses)
+    return SequenceInputs(seq, s.root, s.calib, s.poses, s.times, ids, times[:n], info.width, info.height,
+                          pf.poses)
 
 
 def needed_sources(modes: Sequence[str]) -> list[str]:
@@ -328,13 +338,14 @@ def run_mode(spec: ModeSpec, inp: SequenceInputs, cfg: SlamConfig, seq_out: Path
         frames = SlamFrames(frames.times_s * cfg.pace_factor, frames.images, frames.second, frames.frame_ids)
 
     def work(out_dir: Path) -> dict:
-        for old in out_dir.glob("run_*.txt"):
+        for old in [*out_dir.glob("run_*.txt"), *out_dir.glob("run_*.tum")]:
             old.unlink()  # a run that fails now must not leave an older trajectory behind
         log.info("%s: %d run(s) of %d frames", spec.name, cfg.runs, inp.n_frames)
         runs = run_many(spec.sensor, frames, settings, vocabulary, out_dir, cfg.runs, calib=calib,
-                        anchor_poses=inp.gt_cam0, width=inp.width, height=inp.height,
+                        anchor_poses=inp.gt_cam0, seq_times_s=inp.times_s, width=inp.width, height=inp.height,
                         max_lost_frac=cfg.max_lost_frac, timeout_s=cfg.timeout_s, pace=cfg.pace)
-        records = [score_run(r, k, spec, out_dir / f"run_{k}.txt", inp.poses_path) for k, r in enumerate(runs)]
+        records = [score_run(r, k, spec, out_dir / f"run_{k}.tum", inp.poses_path, inp.times_path)
+                   for k, r in enumerate(runs)]
         for rec in records:
             log.info("%s run %d: tracked %.1f%%, MP %.0f, %s", spec.name, rec.run, 100 * rec.tracked_frac,
                      rec.matched_points, rec.state())
@@ -427,5 +438,6 @@ def run_slam(src: DataSource, seq: str, cfg: ExperimentConfig, out: Path, weight
                                                     "modes": runs_json}, indent=2) + "\n")
     md = markdown_summary(summary, src.is_synthetic, records, feed_note(scfg))
     write_text_atomic(out / "summary.md", md)
-    figures = write_figures(out / "figures", inp.gt_cam0[: inp.n_frames], inp.poses_path, summary, records)
+    figures = write_figures(out / "figures", inp.gt_cam0[: inp.n_frames], inp.poses_path, summary, records,
+                            times_path=inp.times_path)
     return SlamReport(summary.to_json(), runs_json, md, out, tuple(figures))

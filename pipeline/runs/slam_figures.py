@@ -20,7 +20,7 @@ def representative_run(records: Sequence[RunRecord]) -> RunRecord | None:
 
 
 def write_figures(fig_dir: Path, gt_cam0: np.ndarray, gt_path: Path, summary: SlamSummary,
-                  records: Mapping[str, Sequence[RunRecord]]) -> list[Path]:
+                  records: Mapping[str, Sequence[RunRecord]], times_path: Path) -> list[Path]:
     """Trajectories of every mode against the ground truth, and the per-length errors of each mode.
 
     Args:
@@ -28,11 +28,13 @@ def write_figures(fig_dir: Path, gt_cam0: np.ndarray, gt_path: Path, summary: Sl
         gt_cam0: (N, 4, 4) ground-truth camera-0 poses of the frames that were run [m].
         gt_path: the ground-truth pose file the runs are scored against.
         summary: the sequence's summary (its name and data label title the figures).
-        records: mode -> its runs' records; a mode's figures show its :func:`representative_run`.
+        records: mode -> its runs' records; a mode's figures show its :func:`representative_run`, whose
+            ``trajectory`` is its TUM file, scored as :func:`pipeline.runs.slam_report.score_run` scores it.
+        times_path: the sequence's ``times.txt`` (the ground truth's timestamps).
     """
     from evo.core.trajectory import PosePath3D
 
-    from pipeline.eval.odometry import evaluate_odometry_files
+    from pipeline.eval.odometry_files import evaluate_odometry_files
     from pipeline.eval.plots import plot_per_length_errors, plot_trajectories
 
     written = []
@@ -43,7 +45,7 @@ def write_figures(fig_dir: Path, gt_cam0: np.ndarray, gt_path: Path, summary: Sl
         if rep is None:
             continue
         align = MODES[name].align
-        res, _, aligned = evaluate_odometry_files(gt_path, rep.trajectory, align)
+        res, _, aligned = evaluate_odometry_files(gt_path, rep.trajectory, align, fmt="tum", times_path=times_path)
         trajs.append(aligned)
         t = "" if rep.t_rel_pct is None else f", t_rel {rep.t_rel_pct:.2f} %"
         labels.append(f"{name} (run {rep.run}{t}{', Sim(3)' if align == 'sim3' else ''})")

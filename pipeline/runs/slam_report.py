@@ -129,13 +129,16 @@ _TRACKING_KEYS = ("failed", "reason", "returncode", "frames", "tracked_frac", "t
                   "fps", "wall_s", "log")
 
 
-def score_run(run, k: int, spec: ModeSpec, traj_path: Path, gt_path: Path) -> RunRecord:
+def score_run(run, k: int, spec: ModeSpec, traj_path: Path, gt_path: Path, times_path: Path) -> RunRecord:
     """Run ``k``'s record: tracking figures, and t_rel / r_rel / APE for a run that did not fail.
 
-    ``run`` is a :class:`slam.orbslam.SlamRun`; its trajectory ``traj_path`` (KITTI poses, camera 0) is scored
-    against ``gt_path`` with the mode's alignment.
+    ``run`` is a :class:`slam.orbslam.SlamRun`; its TUM trajectory ``traj_path`` (``run_<k>.tum``: camera 0, the
+    tracked frames only, at their ``times.txt`` timestamps) is paired by timestamp with the KITTI ground truth
+    ``gt_path`` timed by ``times_path`` and scored with the mode's alignment. A segment counts only when its
+    first and last frames were tracked: the held poses of the KITTI file (``run_<k>.txt``) are never scored.
+    The record's ``trajectory`` is ``traj_path``.
     """
-    from pipeline.eval.odometry import evaluate_odometry_files
+    from pipeline.eval.odometry_files import evaluate_odometry_files
 
     s = run.summary()
     rec = RunRecord(run=k, **{key: s[key] for key in _TRACKING_KEYS})
@@ -143,7 +146,7 @@ def score_run(run, k: int, spec: ModeSpec, traj_path: Path, gt_path: Path) -> Ru
         return rec
     rec = replace(rec, trajectory=str(traj_path))
     try:
-        res, _, _ = evaluate_odometry_files(gt_path, traj_path, spec.align)
+        res, _, _ = evaluate_odometry_files(gt_path, traj_path, spec.align, fmt="tum", times_path=times_path)
     except DataError as e:
         # tracked, but the trajectory cannot be scored (e.g. a Sim(3) alignment of a straight-line path)
         return replace(rec, not_scored=e.message)
@@ -259,6 +262,16 @@ def feed_note(cfg: SlamConfig) -> str:
             f"{cfg.pace_factor:g}), giving ORB-SLAM's mapping threads {cfg.pace_factor:g}x the real-time budget.")
 
 
+def _held_note(records: Optional[Mapping[str, Sequence[RunRecord]]]) -> str:
+    """How many frames the KITTI files of the scored runs hold (not in ORB-SLAM's final trajectory)."""
+    held = {m: sum(r.frames - r.trajectory_frames for r in recs if not r.failed)
+            for m, recs in (records or {}).items()}
+    held = {m: n for m, n in held.items() if n}
+    if not held:
+        return " Every run that did not fail has every frame in its trajectory." if records else ""
+    return " Frames held in the KITTI files (summed over runs): " + ", ".join(f"{m} {n}" for m, n in held.items()) + "."
+
+
 def markdown_summary(summary: SlamSummary, is_synthetic: bool,
                      records: Optional[Mapping[str, Sequence[RunRecord]]] = None, feed: str = "") -> str:
     """The paper's Table 6 layout for one sequence, the paper's KITTI numbers beside (labelled)."""
@@ -291,7 +304,12 @@ def markdown_summary(summary: SlamSummary, is_synthetic: bool,
               "t_rel / r_rel: the KITTI odometry devkit's errors over segments of 100-800 m, mean (± std) over "
               "the runs that did not fail; monocular after a Sim(3) alignment, the others without alignment. "
               "Tracked frames, MP (mean tracked map points per frame) and FPS (1 / mean track time) are means "
-              "over every run. ORB-SLAM3 here, ORB-SLAM2 in the paper." + (" " + feed if feed else "")]
+              "over every run. ORB-SLAM3 here, ORB-SLAM2 in the paper." + (" " + feed if feed else ""),
+              "", "Trajectories (camera 0, in the ground truth's frame) per mode, both read by evo's CLI as they "
+              "are: `run_<k>.tum` (TUM: the tracked frames only, at their times.txt timestamps; the scored file, "
+              "so a segment counts only when both its ends were tracked) and `run_<k>.txt` (KITTI, 12 columns, "
+              "one row per frame; a frame not tracked holds the last tracked pose, so `evo_ape kitti` and the "
+              "devkit read it, and charge lost frames to it)." + _held_note(records)]
     return "\n".join(lines) + "\n"
 
 

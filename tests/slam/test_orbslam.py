@@ -10,7 +10,7 @@ import pytest
 
 from pipeline.errors import DataError
 from pipeline.kitti.calib import read_odometry_calib
-from pipeline.kitti.files import read_poses
+from pipeline.kitti.files import read_poses, read_times, read_tum_poses
 from slam.orbslam import (
     Mode,
     SlamFrames,
@@ -99,10 +99,23 @@ def test_rgbd_tracks_and_trajectory_is_camera0(tmp_path, planar_root, planar_seq
     assert list(ids) == list(range(len(frames)))
     # 1.1 m of sideways drive, estimated to within 2 cm in the camera-0 frame of the ground truth
     assert np.abs(poses[:, :3, 3] - gt[ids, :3, 3]).max() < 0.02
-    out = run.write_trajectory(tmp_path / "run_0.txt", calib, anchor=gt[ids[0]])
-    back = read_poses(out)
-    np.testing.assert_array_equal(back.frame_ids, ids)
-    np.testing.assert_allclose(back.poses, poses, atol=1e-9)
+    times = read_times(planar_seq / "times.txt")
+    files = run.write_trajectory(tmp_path / "run_0.txt", calib, times, anchor=gt[ids[0]])
+    assert files.held_frames.size == 0  # every frame tracked: the KITTI file is the trajectory itself
+    back = read_poses(files.kitti)
+    np.testing.assert_allclose(back.poses, gt[ids[0]] @ np.linalg.inv(poses[0]) @ poses, atol=1e-9)
+    tum = read_tum_poses(files.tum)
+    np.testing.assert_array_equal(tum.times_s, times[ids])
+    np.testing.assert_allclose(tum.poses, back.poses, atol=1e-9)
+    # a real ORB-SLAM trajectory as `run slam` writes it: evo's own CLI reads both files as they are
+    from pipeline.kitti.files import write_tum_poses
+
+    write_tum_poses(tmp_path / "gt.tum", times, gt)
+    (tmp_path / "home").mkdir()
+    ape_kitti = _rmse(_evo("evo_ape", "kitti", str(planar_root / "poses" / "00.txt"), str(files.kitti),
+                           home=tmp_path / "home"))
+    ape_tum = _rmse(_evo("evo_ape", "tum", str(tmp_path / "gt.tum"), str(files.tum), home=tmp_path / "home"))
+    assert ape_kitti == pytest.approx(ape_tum, abs=2e-6) and 0 < ape_tum < 0.02
 
 
 def test_broken_settings_key_fails_and_next_run_proceeds(tmp_path, planar_seq, settings_path, small_vocab):
@@ -196,8 +209,94 @@ def test_run_many_writes_anchored_trajectories(tmp_path, planar_root, planar_seq
     runs = run_many("rgbd", frames, settings_path, small_vocab, tmp_path / "rgbd", 2, calib=calib,
                     anchor_poses=gt, width=W, height=H, timeout_s=120)
     assert failure_count(runs) == 0
+    times = read_times(planar_seq / "times.txt")
     for k in range(2):
-        back = read_poses(tmp_path / "rgbd" / f"run_{k}.txt")
-        assert list(back.frame_ids) == [3, 4, 5, 6, 7]
+        back = read_poses(tmp_path / "rgbd" / f"run_{k}.txt")  # 12 columns: one row per input frame, 3..7
+        assert back.poses.shape[0] == 5
         np.testing.assert_allclose(back.poses[0], gt[3], atol=1e-9)   # the map starts at frame 3
         assert np.abs(back.poses[:, :3, 3] - gt[3:8, :3, 3]).max() < 0.02
+        tum = read_tum_poses(tmp_path / "rgbd" / f"run_{k}.tum")  # the frames, by their times.txt stamps
+        np.testing.assert_array_equal(tum.times_s, times[3:8])
+        np.testing.assert_allclose(tum.poses, back.poses, atol=1e-9)
+
+
+# ----------------------------------------------------------------------------------------- trajectory files
+def test_hold_lost_poses_by_hand():
+    from slam.orbslam import hold_lost_poses
+
+    poses = np.tile(np.eye(4), (3, 1, 1))
+    poses[:, 0, 3] = [2.0, 3.0, 6.0]  # x = the frame each pose belongs to
+    filled, held = hold_lost_poses(np.arange(8), np.array([2, 3, 6]), poses)
+    np.testing.assert_array_equal(filled[:, 0, 3], [2, 2, 2, 3, 3, 3, 6, 6])
+    np.testing.assert_array_equal(np.nonzero(held)[0], [0, 1, 4, 5, 7])
+    with pytest.raises(ValueError, match="increasing"):
+        hold_lost_poses(np.arange(8), np.array([3, 2, 6]), poses)
+    with pytest.raises(ValueError, match="M >= 1"):
+        hold_lost_poses(np.arange(8), np.zeros(0, np.int64), np.zeros((0, 4, 4)))
+
+
+def _evo(tool: str, *args: str, home) -> str:
+    """Run evo's own command-line tool; returns its stdout (exit code 0 asserted)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    exe = Path(sys.executable).with_name(tool)
+    cmd = [str(exe)] if exe.is_file() else [sys.executable, "-c", f"from evo.cli.entry_points import {tool[4:]} as m; m()"]
+    env = {**os.environ, "HOME": str(home), "MPLBACKEND": "Agg"}  # evo writes its settings under $HOME/.evo
+    done = subprocess.run(cmd + list(args), capture_output=True, text=True, env=env, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    return done.stdout
+
+
+def _rmse(evo_out: str) -> float:
+    return float(next(line.split()[1] for line in evo_out.splitlines() if line.split()[:1] == ["rmse"]))
+
+
+def test_run_trajectory_files_are_read_by_evos_cli(tmp_path, real_calib):
+    """The writer ``run slam`` uses (SlamRun.write_trajectory, through run_many) on a run that starts at frame 2
+    and loses frames 7 and 8: ``evo_ape kitti GT run_0.txt`` and ``evo_ape tum GT.tum run_0.tum`` read the files
+    as they are; the TUM file holds exactly the tracked poses, the KITTI one every frame."""
+    from pipeline.kitti.files import write_poses, write_times, write_tum_poses
+    from slam.orbslam import SlamRun
+
+    n = 14
+    a = 0.05 * np.arange(n)
+    gt = np.tile(np.eye(4), (n, 1, 1))
+    gt[:, 0, 0], gt[:, 0, 2], gt[:, 2, 0], gt[:, 2, 2] = np.cos(a), np.sin(a), -np.sin(a), np.cos(a)
+    gt[:, 0, 3], gt[:, 2, 3] = 0.02 * np.arange(n) ** 2, 1.1 * np.arange(n)
+    times = 0.1036 * np.arange(n) + 0.3
+    tracked = np.array([2, 3, 4, 5, 6, 9, 10, 11, 12, 13])
+    T = real_calib.T_cam_rect(2)
+    cam2 = T @ (np.linalg.inv(gt[2]) @ gt[tracked]) @ np.linalg.inv(T)  # ORB-SLAM's world: camera 2 at frame 2
+    empty = np.zeros(n)
+    run = SlamRun(Mode.RGBD, False, None, 0, np.arange(n), empty.astype(np.int16), empty > 0, empty.astype(np.int32),
+                  empty, np.full((n, 4, 4), np.nan), tracked, cam2, tmp_path / "orbslam.log", 1.0)
+    files = run.write_trajectory(tmp_path / "run_0.txt", real_calib, times, anchor=gt[2])
+
+    rows = [line.split() for line in files.kitti.read_text().splitlines()]
+    assert len(rows) == n and {len(r) for r in rows} == {12}  # KITTI: 12 columns, one row per frame
+    kitti = read_poses(files.kitti).poses
+    np.testing.assert_allclose(kitti[tracked], gt[tracked], atol=1e-9)
+    for lost, holds in ((0, 2), (1, 2), (7, 6), (8, 6)):  # before the first: the first; a gap: the last tracked
+        np.testing.assert_allclose(kitti[lost], gt[holds], atol=1e-9)
+    np.testing.assert_array_equal(files.held_frames, [0, 1, 7, 8])
+    text = files.tum.read_text()
+    assert "4 frames not tracked" in text and ": 0 1 7 8" in text  # flagged in the header evo skips
+    data = [line.split() for line in text.splitlines() if not line.startswith("#")]
+    assert len(data) == tracked.size and {len(r) for r in data} == {8}
+    tum = read_tum_poses(files.tum)
+    np.testing.assert_array_equal(tum.times_s, times[tracked])
+    np.testing.assert_allclose(tum.poses, gt[tracked], atol=1e-9)
+
+    write_poses(tmp_path / "gt.txt", gt)
+    write_tum_poses(tmp_path / "gt.tum", times, gt)
+    write_times(tmp_path / "times.txt", times)
+    home = tmp_path / "home"
+    home.mkdir()
+    out_kitti = _evo("evo_ape", "kitti", str(tmp_path / "gt.txt"), str(files.kitti), home=home)
+    out_tum = _evo("evo_ape", "tum", str(tmp_path / "gt.tum"), str(files.tum), home=home)
+    _evo("evo_traj", "tum", str(files.tum), home=home)
+    assert _rmse(out_tum) < 1e-6  # the tracked poses are the ground truth's
+    held = np.linalg.norm(gt[[0, 1, 7, 8], :3, 3] - gt[[2, 2, 6, 6], :3, 3], axis=1)
+    assert _rmse(out_kitti) == pytest.approx(np.sqrt((held ** 2).sum() / n), abs=1e-5)  # only the held rows err

@@ -1,5 +1,6 @@
 """KITTI odometry t_rel / r_rel on evo trajectories: the published ORB-SLAM check, hand-derived trajectories,
-alignment and APE through evo, frame-skipping estimates."""
+alignment and APE through evo, frame-skipping estimates, evo's time association and the devkit's pooling over
+sequences."""
 
 from __future__ import annotations
 
@@ -7,17 +8,18 @@ import math
 
 import numpy as np
 import pytest
-from evo.core.trajectory import PosePath3D
+from evo.core.trajectory import PosePath3D, PoseTrajectory3D
 
 from pipeline.errors import DataError
 from pipeline.eval.odometry import (
     LENGTHS_M,
+    associate_by_time,
     evaluate_odometry,
-    evaluate_odometry_files,
-    read_trajectory,
+    pool_sequences,
     segment_errors,
     trajectory_distances,
 )
+from pipeline.eval.odometry_files import evaluate_odometry_files, read_trajectory
 from pipeline.kitti.files import read_poses, write_poses
 
 
@@ -205,3 +207,79 @@ def test_bad_inputs(tmp_path, seq00):
     nan[2, 0, 3] = np.nan
     with pytest.raises(DataError, match="non-finite"):
         segment_errors(straight_line(5), nan)
+
+
+# ----------------------------------------------------------------------------------------- timestamps
+def timed(poses, stamps):
+    return PoseTrajectory3D(poses_se3=list(poses), timestamps=np.asarray(stamps, dtype=np.float64))
+
+
+def test_association_ties_each_estimated_pose_to_its_ground_truth_frame():
+    n = 20
+    gt = straight_line(n)
+    stamps = 0.1 * np.arange(n)
+    keep = np.array([0, 1, 2, 5, 6, 13, 19])  # lost frames 3, 4, 7..12, 14..18
+    est = gt[keep].copy()
+    est[:, 0, 3] = keep  # x = frame index: shows which pose went where
+    jitter = np.array([0.004, -0.009, 0.0, 0.009, -0.003, 0.002, -0.0099])  # within evo's 0.01 s
+    path_est, frames = associate_by_time(timed(gt, stamps), timed(est, stamps[keep] + jitter))
+    np.testing.assert_array_equal(frames, keep)
+    np.testing.assert_array_equal(path_est.positions_xyz[:, 0], keep)
+    # evo's offset is added to the estimate's stamps: a clock 5 s ahead associates with offset -5
+    _, frames = associate_by_time(timed(gt, stamps), timed(est, stamps[keep] + 5.0), offset_s=-5.0)
+    np.testing.assert_array_equal(frames, keep)
+    with pytest.raises(DataError, match="no estimated pose associates"):
+        associate_by_time(timed(gt, stamps), timed(est, stamps[keep] + 5.0))
+    # beyond max_diff a pose is dropped, as evo drops it
+    late = stamps[keep].copy()
+    late[3] += 0.02
+    _, frames = associate_by_time(timed(gt, stamps), timed(est, late))
+    np.testing.assert_array_equal(frames, np.delete(keep, 3))
+    # two estimated poses within max_diff of one frame: refused, not silently doubled
+    with pytest.raises(DataError, match="frame 1"):
+        associate_by_time(timed(gt, stamps), timed(gt[:2], [0.1 - 0.004, 0.1 + 0.004]))
+    with pytest.raises(ValueError, match="timestamps"):
+        associate_by_time(path(gt), timed(est, stamps[keep]))
+
+
+def test_timed_frame_skipping_estimate_equals_the_frame_index_one():
+    n = 700
+    gt = straight_line(n)
+    gt[:, 0, 3] = 0.0005 * np.arange(n) ** 1.5
+    est = gt.copy()
+    est[:, :3, 3] *= 1.02
+    for i in range(n):
+        est[i, :3, :3] = ry(2e-5 * i)
+    keep = np.setdiff1d(np.arange(n), np.r_[40:47, 300:333])
+    stamps = 0.1 * np.arange(n) + 3.0
+    path_est, frames = associate_by_time(timed(gt, stamps), timed(est[keep], stamps[keep]))
+    by_time = evaluate_odometry(timed(gt, stamps), path_est, est_frames=frames)
+    by_index = evaluate_odometry(path(gt), path(est[keep]), est_frames=keep)
+    assert len(by_time.segments) == len(by_index.segments) > 100
+    assert by_time.t_rel_pct == by_index.t_rel_pct and by_time.r_rel_deg_per_100m == by_index.r_rel_deg_per_100m
+
+
+# ----------------------------------------------------------------------------------------- sequences
+def test_pooling_over_sequences_weighs_by_segments_as_the_devkit():
+    # straight lines with scale errors: every segment of length L has t_err = s (L + 1) / L (see above)
+    def seq(n, s):
+        gt = straight_line(n)
+        est = gt.copy()
+        est[:, :3, 3] *= 1 + s
+        return evaluate_odometry(path(gt), path(est))
+
+    a, b = seq(400, 0.02), seq(1000, 0.05)
+    want = []
+    for n, s in ((400, 0.02), (1000, 0.05)):
+        for L in LENGTHS_M:
+            want += [s * (L + 1) / L] * len([f for f in range(0, n, 10) if f + L + 1 <= n - 1])
+    total = pool_sequences({"07": a, "03": b}, missing=["05"])
+    assert total.segments == len(want) == len(a.segments) + len(b.segments)
+    assert total.t_rel_pct == pytest.approx(100 * np.mean(want), rel=1e-6)
+    assert abs(total.t_rel_pct - (a.t_rel_pct + b.t_rel_pct) / 2) > 0.1  # not the mean of the sequences' means
+    assert total.r_rel_deg_per_100m == pytest.approx(0.0, abs=1e-9)
+    rep = total.as_report()
+    assert list(rep["sequences"]) == ["07", "03"] and rep["missing"] == ["05"]
+    assert rep["sequences"]["03"]["segments"] == len(b.segments) and rep["total"]["sequences"] == 2
+    empty = pool_sequences({}, missing=["00"])
+    assert empty.segments == 0 and empty.as_report()["total"]["t_rel_pct"] is None

@@ -195,3 +195,32 @@ def test_write_depth_rejects_nan_and_leaves_nothing(tmp_path):
     with pytest.raises(DataError, match="non-finite"):
         files.write_depth_png(tmp_path / "x.png", d)
     assert list(tmp_path.iterdir()) == []
+
+
+# ----------------------------------------------------------------------------------------- TUM trajectories
+def test_tum_round_trip_and_quaternion_convention_against_scipy(tmp_path):
+    from scipy.spatial.transform import Rotation
+
+    from pipeline.kitti.files import read_tum_poses, write_tum_poses
+
+    rot = Rotation.random(50, random_state=3)
+    poses = np.tile(np.eye(4), (50, 1, 1))
+    poses[:, :3, :3] = rot.as_matrix()
+    poses[:, :3, 3] = np.random.default_rng(3).normal(0, 100, (50, 3))
+    times = np.cumsum(np.random.default_rng(4).uniform(0.05, 0.15, 50))
+    path = tmp_path / "t.tum"
+    write_tum_poses(path, times, poses, header=["a comment"])
+    lines = path.read_text().splitlines()
+    assert lines[0] == "# a comment" and len(lines) == 51
+    cols = np.array([line.split() for line in lines[1:]], dtype=np.float64)
+    q = rot.as_quat()  # scipy: x, y, z, w, the TUM order
+    q *= np.sign(q[:, 3:4])
+    np.testing.assert_allclose(cols[:, 4:], q, atol=1e-12)
+    np.testing.assert_array_equal(cols[:, 0], times)
+    np.testing.assert_array_equal(cols[:, 1:4], poses[:, :3, 3])
+    back = read_tum_poses(path)
+    np.testing.assert_array_equal(back.times_s, times)
+    np.testing.assert_allclose(back.poses, poses, atol=1e-12)
+    with pytest.raises(DataError, match="timestamps must increase") as e:
+        write_tum_poses(tmp_path / "u.tum", times[::-1], poses)
+    assert e.value.path == str(tmp_path / "u.tum") and not (tmp_path / "u.tum").exists()

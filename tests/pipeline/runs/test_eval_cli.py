@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from pipeline.cli import main
-from pipeline.kitti.files import PNG_SIGNATURE, write_depth_png, write_poses
+from pipeline.kitti.files import PNG_SIGNATURE, read_times, write_depth_png, write_poses, write_times, write_tum_poses
 
 
 def one_error_line(capsys, path) -> str:
@@ -145,3 +145,104 @@ def test_eval_odometry_non_finite_pose_is_one_line(kitti_samples, tmp_path, caps
                  "--est", str(est), "--json", str(out)]) == 2
     assert "line 4" in one_error_line(capsys, est)
     assert not out.exists()
+
+
+def curvy_drive(n: int, scale: float = 1.0, yaw_drift: float = 0.0, seed: int = 0) -> np.ndarray:
+    """(n, 4, 4) camera poses 1 m a frame along a winding road (rotations exactly orthonormal), optionally with a
+    scale error and a heading drift per frame."""
+    rng = np.random.default_rng(seed)
+    yaw = np.cumsum(rng.normal(0.0, 0.02, n))
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    for i in range(1, n):
+        poses[i, :3, 3] = poses[i - 1, :3, 3] + [math.sin(yaw[i]), 0.0, math.cos(yaw[i])]
+    for i in range(n):
+        a = yaw[i] + yaw_drift * i
+        poses[i, :3, :3] = [[math.cos(a), 0, math.sin(a)], [0, 1, 0], [-math.sin(a), 0, math.cos(a)]]
+    poses[:, :3, 3] *= scale
+    return poses
+
+
+def odometry_json(capsys, *args: str, out) -> dict:
+    assert main(["eval", "odometry", *args, "--json", str(out)]) == 0, capsys.readouterr().err
+    return json.loads(out.read_text())
+
+
+def test_eval_odometry_tum_converted_from_kitti_scores_the_same(tmp_path, capsys):
+    n = 600
+    write_poses(tmp_path / "gt.txt", curvy_drive(n))
+    write_times(tmp_path / "times.txt", 0.1036 * np.arange(n) + 0.004 * np.sin(np.arange(n)))
+    est = curvy_drive(n, scale=1.03, yaw_drift=3e-5)
+    write_poses(tmp_path / "est.txt", est)
+    write_tum_poses(tmp_path / "est.tum", read_times(tmp_path / "times.txt"), est)
+    kitti = odometry_json(capsys, "--gt", str(tmp_path / "gt.txt"), "--est", str(tmp_path / "est.txt"),
+                          out=tmp_path / "k.json")
+    tum = odometry_json(capsys, "--gt", str(tmp_path / "gt.txt"), "--times", str(tmp_path / "times.txt"),
+                        "--format", "tum", "--est", str(tmp_path / "est.tum"), out=tmp_path / "t.json")
+    assert kitti["t_rel_pct"] > 2.0 and kitti["r_rel_deg_per_100m"] > 0.1  # a real error to agree on
+    for key in ("t_rel_pct", "r_rel_deg_per_100m", "ape_rmse_m"):
+        assert tum[key] == pytest.approx(kitti[key], rel=1e-9), key
+    for L in ("100", "400", "500"):
+        assert tum["per_length"][L] == pytest.approx(kitti["per_length"][L], rel=1e-9)
+    # evo's options by their evo names: the estimate's clock 2 s ahead, taken back by --t_offset
+    write_tum_poses(tmp_path / "late.tum", read_times(tmp_path / "times.txt") + 2.0, est)
+    late = odometry_json(capsys, "--gt", str(tmp_path / "gt.txt"), "--times", str(tmp_path / "times.txt"),
+                         "--format", "tum", "--est", str(tmp_path / "late.tum"), "--t_offset", "-2",
+                         "--t_max_diff", "0.001", out=tmp_path / "l.json")
+    assert late["t_rel_pct"] == pytest.approx(kitti["t_rel_pct"], rel=1e-9)
+
+
+def test_eval_odometry_folders_per_sequence_and_pooled(tmp_path, capsys):
+    gt_dir, est_dir = tmp_path / "poses", tmp_path / "results"
+    drives = {"00": (400, 1.02, 0.0), "01": (900, 1.0, 4e-5), "02": (300, 1.0, 0.0)}
+    for name, (n, scale, drift) in drives.items():
+        write_poses(gt_dir / f"{name}.txt", curvy_drive(n, seed=int(name)))
+        if name != "02":  # no estimate for 02: missing, not an error
+            write_poses(est_dir / f"{name}.txt", curvy_drive(n, scale, drift, seed=int(name)))
+    rep = odometry_json(capsys, "--gt-dir", str(gt_dir), "--est-dir", str(est_dir), "--md", str(tmp_path / "t.md"),
+                        out=tmp_path / "all.json")
+    text = capsys.readouterr().out
+    assert rep["missing"] == ["02"] and list(rep["sequences"]) == ["00", "01"]
+    single = {}
+    for name in ("00", "01"):
+        single[name] = odometry_json(capsys, "--gt", str(gt_dir / f"{name}.txt"), "--est",
+                                     str(est_dir / f"{name}.txt"), out=tmp_path / f"{name}.json")
+        for key in ("t_rel_pct", "r_rel_deg_per_100m", "ape_rmse_m", "per_length"):
+            assert rep["sequences"][name][key] == single[name][key]
+    # the devkit's average, from each sequence's per-length counts and means: all segments pooled
+    seg = {k: sum(v["segments"] for v in s["per_length"].values()) for k, s in single.items()}
+    for key in ("t_rel_pct", "r_rel_deg_per_100m"):
+        pooled = sum(v[key] * v["segments"] for s in single.values() for v in s["per_length"].values()
+                     if v["segments"]) / sum(seg.values())
+        assert rep["total"][key] == pytest.approx(pooled, rel=1e-12)
+        assert rep["total"][key] != pytest.approx((single["00"][key] + single["01"][key]) / 2, rel=1e-3)
+    assert rep["total"]["segments"] == sum(seg.values()) and seg["01"] > 2 * seg["00"] > 0
+    lines = text.splitlines()
+    assert any(line.split()[:2] == ["02", "missing"] for line in lines)
+    row00 = next(line.split() for line in lines if line.split()[:1] == ["00"])
+    assert row00[1:5] == ["400", str(seg["00"]), f"{single['00']['t_rel_pct']:.4f}",
+                          f"{single['00']['r_rel_deg_per_100m']:.4f}"]
+    md = (tmp_path / "t.md").read_text()
+    assert "| 02 | missing |" in md and f"| all (2 scored) | | {rep['total']['segments']} |" in md
+
+
+@pytest.mark.parametrize("text, problem", [
+    ("0.0 0 0 0 0 0 0 1\n0.1 0 0 1 0 0 1\n", "line 2 has 7 columns"),
+    ("0.0 0 0 0 0 0 0 1\n0.1 0 0 nan 0 0 0 1\n", "line 2 holds a non-finite value"),
+    ("0.0 0 0 0 0 0 0 1\n0.2 0 0 1 0 0 0 1\n0.1 0 0 2 0 0 0 1\n", "timestamps must increase"),
+], ids=["7-columns", "nan", "unsorted"])
+def test_eval_odometry_bad_tum_file_is_one_line(tmp_path, capsys, text, problem):
+    poses = np.tile(np.eye(4), (3, 1, 1))
+    write_poses(tmp_path / "gt.txt", poses)
+    write_times(tmp_path / "times.txt", [0.0, 0.1, 0.2])
+    est = tmp_path / "est.tum"
+    est.write_text(text)
+    out = tmp_path / "odo.json"
+    assert main(["eval", "odometry", "--gt", str(tmp_path / "gt.txt"), "--times", str(tmp_path / "times.txt"),
+                 "--format", "tum", "--est", str(est), "--json", str(out)]) == 2
+    assert problem in one_error_line(capsys, est)
+    assert not out.exists()
+
+
+def test_eval_odometry_needs_one_pair_of_inputs(tmp_path, capsys):
+    assert main(["eval", "odometry", "--gt", str(tmp_path / "a.txt"), "--est-dir", str(tmp_path)]) == 2
+    assert "--gt-dir" in capsys.readouterr().err

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import pipeline.eval.odometry as odometry
+import pipeline.eval.odometry_files as odometry_files
 from pipeline.errors import DataError
 from pipeline.runs.slam_report import (
     MODES,
@@ -76,22 +76,25 @@ class _Run:
 def test_score_run(monkeypatch, outcome, want):
     calls = []
 
-    def fake(gt, traj, align):
-        calls.append((gt, traj, align))
+    def fake(gt, traj, align, fmt, times_path):
+        calls.append((gt, traj, align, fmt, times_path))
         if isinstance(outcome, Exception):
             raise outcome
         return outcome, None, None
 
-    monkeypatch.setattr(odometry, "evaluate_odometry_files", fake)
-    rec = score_run(_Run(False), 3, MODES["mono"], Path("/o/mono/run_3.txt"), Path("/gt/00.txt"))
-    assert calls == [(Path("/gt/00.txt"), Path("/o/mono/run_3.txt"), "sim3")]
-    assert rec.to_json() == {"run": 3, **TRACKING, **want, "trajectory": "/o/mono/run_3.txt"}
+    monkeypatch.setattr(odometry_files, "evaluate_odometry_files", fake)
+    rec = score_run(_Run(False), 3, MODES["mono"], Path("/o/mono/run_3.tum"), Path("/gt/00.txt"),
+                    Path("/s/00/times.txt"))
+    # the TUM file (tracked frames only) is scored, paired with the ground truth by the sequence's timestamps
+    assert calls == [(Path("/gt/00.txt"), Path("/o/mono/run_3.tum"), "sim3", "tum", Path("/s/00/times.txt"))]
+    assert rec.to_json() == {"run": 3, **TRACKING, **want, "trajectory": "/o/mono/run_3.tum"}
     assert type(rec.to_json()["scale"] or 0.0) is float
 
 
 def test_failed_run_is_not_scored(monkeypatch):
-    monkeypatch.setattr(odometry, "evaluate_odometry_files", lambda *a: pytest.fail("a failed run was scored"))
-    rec = score_run(_Run(True), 0, MODES["stereo"], Path("/t.txt"), Path("/gt.txt"))
+    monkeypatch.setattr(odometry_files, "evaluate_odometry_files",
+                        lambda *a, **k: pytest.fail("a failed run was scored"))
+    rec = score_run(_Run(True), 0, MODES["stereo"], Path("/t.tum"), Path("/gt.txt"), Path("/times.txt"))
     assert rec == _rec(0, failed=True, reason="lost") and rec.trajectory is None
 
 
@@ -136,7 +139,10 @@ def test_markdown_rows_by_hand():
         "| +PseudoD (IP-Basic) | n/a (no segment of 100 m) | 0/1 | 95.0% | 250 | 10.0 | not in the paper | - |",
         "| +DeepLiDARD | not run here | | | | | 0.83/0.39 | 359 |"]
     assert "**Data: KITTI-layout data at /k.**" in lines and "not KITTI results" not in md
-    assert lines[-1].endswith("ORB-SLAM2 in the paper. Fed fast.")
+    assert any(line.endswith("ORB-SLAM2 in the paper. Fed fast.") for line in lines)
+    # the trajectory files, and the frames the KITTI files hold (10 frames, 9 in the trajectory: 1 held)
+    assert "`run_<k>.tum`" in lines[-1] and "`run_<k>.txt`" in lines[-1]
+    assert lines[-1].endswith("Frames held in the KITTI files (summed over runs): rgbd_pseudo 1.")
     # a sequence outside the paper's 00-10
     md = markdown_summary(SlamSummary("11", "synthetic world at /w", {"stereo": modes["stereo"]}), True)
     assert "| Stereo | 1.23 ± 0.50 / 0.25 ± 0.12 | 0/2 | 100.0% | 318 | 15.0 | n/a | 318 |" in md.splitlines()

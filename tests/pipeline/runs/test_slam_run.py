@@ -16,7 +16,7 @@ import pytest
 from pipeline.cli import main
 from pipeline.completion.pseudo_depth import pseudo_depth
 from pipeline.kitti.calib import Calib, read_object_calib, read_odometry_calib
-from pipeline.kitti.files import read_depth_png, read_image, read_poses, write_velodyne
+from pipeline.kitti.files import read_depth_png, read_image, read_poses, read_times, read_tum_poses, write_velodyne
 from pipeline.kitti.geometry import image_to_rect, rect_to_velo
 
 W, H = 621, 188  # half KITTI's size: four times less work for every stage
@@ -116,10 +116,16 @@ def test_every_mode_end_to_end(world, tmp_path, capsys):
     gt = read_poses(world["root"] / "poses" / "00.txt").poses
     for k, rec in enumerate(runs["modes"]["rgbd_dense"]):
         assert not rec["failed"] and rec["ape_rmse_m"] < 0.02 and rec["scale"] == 1.0
-        traj = read_poses(seq_out / "rgbd_dense" / f"run_{k}.txt")
-        assert list(traj.frame_ids) == list(range(N))
+        assert rec["trajectory"] == str(seq_out / "rgbd_dense" / f"run_{k}.tum")  # the scored file
+        kitti = seq_out / "rgbd_dense" / f"run_{k}.txt"
+        assert {len(line.split()) for line in kitti.read_text().splitlines()} == {12}  # as evo_ape kitti wants
+        traj = read_poses(kitti)
+        assert traj.poses.shape[0] == N  # one row per frame
         np.testing.assert_allclose(traj.poses[0], gt[0], atol=1e-9)  # anchored at the ground truth
         assert np.abs(traj.poses[:, :3, 3] - gt[:N, :3, 3]).max() < 0.05  # camera 0, metres, over 1.4 m
+        tum = read_tum_poses(kitti.with_suffix(".tum"))
+        np.testing.assert_array_equal(tum.times_s, read_times(world["seq"] / "times.txt")[:N])
+        np.testing.assert_allclose(tum.poses, traj.poses, atol=1e-9)
     mono = [r for r in runs["modes"]["mono"] if not r["failed"]]
     assert mono and all(r["scale"] != 1.0 and r["ape_rmse_m"] < 0.05 for r in mono)  # scored after Sim(3)
 
@@ -173,8 +179,8 @@ def test_broken_settings_key_fails_and_the_next_run_proceeds(world, tmp_path, ca
     for rec in runs["rgbd_sparse"]:
         assert rec["returncode"] == 255 and "exit(-1)" in rec["reason"]
         assert "RGBD.DepthMapFactor parameter must be a real number" in Path(rec["log"]).read_text()
-    assert not list((seq_out / "rgbd_sparse").glob("run_*.txt"))
-    assert (seq_out / "stereo" / "run_1.txt").is_file()
+    assert not list((seq_out / "rgbd_sparse").glob("run_*.txt")) and not list((seq_out / "rgbd_sparse").glob("run_*.tum"))
+    assert (seq_out / "stereo" / "run_1.txt").is_file() and (seq_out / "stereo" / "run_1.tum").is_file()
     md = (seq_out / "summary.md").read_text()
     assert "| +SparseD | - | 2/2 |" in md
 
@@ -284,7 +290,11 @@ def test_pace_factor_feeds_frames_slower(world, tmp_path):
     assert not rec["failed"] and rec["wall_s"] >= (N - 1) * 0.1 * 2  # 11 waits of two 0.1 s frame periods
     job = json.loads((Path(rec["log"]).parent / "job.json").read_text())
     assert job["pace"] and [f[1] for f in job["frames"][:3]] == pytest.approx([0.0, 0.2, 0.4])
-    assert list(read_poses(out / "slam/00/stereo/run_0.txt").frame_ids) == list(range(N))
+    assert read_poses(out / "slam/00/stereo/run_0.txt").poses.shape[0] == N
+    # the TUM file carries the sequence's timestamps (times.txt), not the slowed feed's
+    tum = read_tum_poses(out / "slam/00/stereo/run_0.tum")
+    np.testing.assert_array_equal(tum.times_s, read_times(world["seq"] / "times.txt")[:N])
+    assert rec["trajectory"].endswith("run_0.tum") and rec["t_rel_pct"] is None and rec["ape_rmse_m"] < 0.05
     assert "1/2 of the sequence's rate" in (out / "slam/00/summary.md").read_text()
 
 
