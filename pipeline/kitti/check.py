@@ -198,7 +198,7 @@ def _times_rows(path: Path, n: int) -> None:
 
 def _check_raw(root: Path, rep: CheckReport) -> None:
     """Each drive's calibration pair by its keys, scans by size, images by their header (one size per drive);
-    frames with an image but no scan (or the reverse) are counted, as KITTI itself ships a few."""
+    frames with an image but no scan (or the reverse) are counted and noted, not problems."""
     lay = layouts.RawLayout(root)
     drives = lay.drives()
     rep.counts["drives"] = len(drives)

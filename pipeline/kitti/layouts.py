@@ -328,6 +328,11 @@ class RawLayout:
         dates = sorted(d for d in self.root.iterdir() if d.is_dir() and RAW_DATE.fullmatch(d.name))
         return [d for date in dates for d in self._drives_in(date)]
 
+    @property
+    def base(self) -> Path:
+        """The folder holding the date folders: the same for a drive, its date folder and the folder of dates."""
+        return self.drives()[0].parent.parent
+
     def calib(self, drive: PathLike) -> tuple[Path, Path]:
         """The drive's (cam_to_cam, velo_to_cam) files; DataError naming the first one found in neither place."""
         drive = Path(drive)

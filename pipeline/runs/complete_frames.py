@@ -386,13 +386,13 @@ def find_tree(data: os.PathLike | str, out: os.PathLike | str, splits: Optional[
         return Tree("object", p.parent, object_frames(p.parent, out, narrowed(p.name)))
     if p.parent.name == "sequences" and (p / "calib.txt").is_file():
         return Tree("odometry", p.parent.parent, odometry_frames(p.parent.parent, out, narrowed(p.name)))
-    if RawLayout.is_drive(p):  # one raw drive: its date folder is the root, as when the date folder is given
+    if RawLayout.is_drive(p):  # one raw drive
         if splits and any(s not in (p.name, _drive_number(p.name)) for s in splits):
             raise DataError(f"--data names {p.name} only; --split {','.join(splits)} does not match it", p)
-        return Tree("raw", p.parent, *raw_frames(p, out))
+        return Tree("raw", RawLayout(p).base, *raw_frames(p, out))
     layout = detect_layout(p)
-    if layout == "raw":
-        return Tree(layout, p, *raw_frames(p, out, splits))
+    if layout == "raw":  # a date folder or a folder of dates; the root above the dates is the same for all three
+        return Tree(layout, RawLayout(p).base, *raw_frames(p, out, splits))
     read = {"object": object_frames, "odometry": odometry_frames, "depth_completion": drive_frames}[layout]
     return Tree(layout, p, read(p, out, splits))
 

@@ -119,3 +119,88 @@ def test_temporaries_and_dotfiles_are_never_frames(kitti_samples, tmp_path):
     files.write_depth_png(sp / f".0000000001.{HOST_TAG}-1.abcdefgh.tmp.png", np.ones((8, 8), np.float32))
     names = [f.name for f in layouts.DepthCompletionLayout(tmp_path / "dc").frames("val")]
     assert names == ["2011_09_26_drive_0001_sync/0000000000"]
+
+
+# ----------------------------------------------------------------------------------------- raw
+RAW_DRIVE = "2011_09_26_drive_0001_sync"
+
+
+def make_raw_date(root, kitti_samples, fids=("000001", "000002"), drive=RAW_DRIVE):
+    """A KITTI raw date folder ``root/2011_09_26``: one drive of real object frames (``fids`` as 0000000000, ...)
+    with the calibration of 000001 written as raw files in the date folder."""
+    import shutil
+
+    t = kitti_samples / "object" / "training"
+    d = root / drive[:10] / drive
+    (d / "image_02" / "data").mkdir(parents=True)
+    (d / "velodyne_points" / "data").mkdir(parents=True)
+    for i, fid in enumerate(fids):
+        shutil.copyfile(t / "image_2" / f"{fid}.png", d / "image_02" / "data" / f"{i:010d}.png")
+        shutil.copyfile(t / "velodyne" / f"{fid}.bin", d / "velodyne_points" / "data" / f"{i:010d}.bin")
+    c = calib.read_object_calib(t / "calib" / "000001.txt")
+    calib.write_raw_calib(d.parent / "calib_cam_to_cam.txt", d.parent / "calib_velo_to_cam.txt", c, (1242, 375))
+    return d
+
+
+def test_raw_layout_from_a_drive_a_date_and_a_folder_of_dates(kitti_samples, tmp_path):
+    drive = make_raw_date(tmp_path / "raw", kitti_samples, fids=("000001", "000002", "000003"))
+    (drive / "velodyne_points" / "data" / "0000000002.bin").unlink()  # an image without its scan
+    (drive / "velodyne_points" / "data" / "0000000003.bin").write_bytes(b"")  # and a scan without its image
+    date = drive.parent
+    for root in (drive, date, date.parent):
+        lay = layouts.RawLayout(root)
+        assert lay.drives() == [drive]
+        assert layouts.detect_layout(root) == "raw"
+    frames = layouts.RawLayout(date).frames(drive)
+    assert [f.name for f in frames] == [f"{RAW_DRIVE}/{i:010d}" for i in range(4)]
+    assert frames[0].image == drive / "image_02" / "data" / "0000000000.png"
+    assert frames[0].velodyne == drive / "velodyne_points" / "data" / "0000000000.bin"
+    assert (frames[1].drive, frames[1].frame) == (RAW_DRIVE, "0000000001")
+    assert [f.missing for f in frames] == [[], [], [frames[2].velodyne], [frames[3].image]]
+    assert frames[0].calib == (date / "calib_cam_to_cam.txt", date / "calib_velo_to_cam.txt")
+    # a calibration file inside the drive folder is preferred to the one above it
+    (drive / "calib_velo_to_cam.txt").write_text((date / "calib_velo_to_cam.txt").read_text())
+    assert layouts.RawLayout(drive).calib(drive) == (date / "calib_cam_to_cam.txt", drive / "calib_velo_to_cam.txt")
+
+
+def test_raw_layout_is_not_taken_for_another_layout(kitti_samples, tmp_path):
+    drive = make_depth_tree(tmp_path / "dc", kitti_samples)  # a depth-completion drive: proj_depth and image_02/data
+    assert not layouts.RawLayout.is_drive(drive)
+    with pytest.raises(DataError, match="no drive folder"):
+        layouts.RawLayout(drive.parent)
+    # a KITTI root holding raw/<date>/... is not itself a raw tree (check_tree then finds raw/ below it)
+    make_raw_date(tmp_path / "kitti" / "raw", kitti_samples)
+    with pytest.raises(DataError, match="no KITTI layout recognised"):
+        layouts.detect_layout(tmp_path / "kitti")
+    assert layouts.find_layout(tmp_path / "kitti", "raw") == tmp_path / "kitti" / "raw"
+
+
+def test_raw_missing_calibration_is_named(kitti_samples, tmp_path):
+    drive = make_raw_date(tmp_path, kitti_samples)
+    (drive.parent / "calib_velo_to_cam.txt").unlink()
+    with pytest.raises(DataError, match="raw calibration file not found") as e:
+        layouts.RawLayout(drive).frames(drive)
+    assert e.value.path == str(drive.parent / "calib_velo_to_cam.txt")
+
+
+def test_data_check_reports_a_raw_tree(kitti_samples, tmp_path):
+    from pipeline.kitti.check import check_tree
+
+    drive = make_raw_date(tmp_path / "kitti" / "raw", kitti_samples, fids=("000001", "000002", "000003"))
+    (drive / "velodyne_points" / "data" / "0000000001.bin").unlink()
+    (rep,) = check_tree(tmp_path / "kitti")
+    assert (rep.kind, rep.root, rep.ok) == ("raw", tmp_path / "kitti" / "raw", True)
+    assert rep.counts == {"drives": 1, f"{RAW_DRIVE}: frames": 3, f"{RAW_DRIVE}: without a scan": 1,
+                          f"{RAW_DRIVE}: without an image": 0}
+    assert "0000000001.bin" in rep.notes[0]
+    # a truncated scan, a key missing from cam_to_cam and an image of another size: each named
+    bad_scan = drive / "velodyne_points" / "data" / "0000000002.bin"
+    bad_scan.write_bytes(bad_scan.read_bytes()[:16 * 100 + 3])
+    c2c = drive.parent / "calib_cam_to_cam.txt"
+    c2c.write_text("".join(ln + "\n" for ln in c2c.read_text().splitlines() if not ln.startswith("R_rect_00")))
+    small = drive / "image_02" / "data" / "0000000002.png"
+    files.write_image(small, np.zeros((370, 1224, 3), np.uint8))
+    (rep,) = check_tree(drive.parent)
+    got = dict(rep.problems)
+    assert set(got) == {str(bad_scan), str(c2c), str(small)}
+    assert "truncated" in got[str(bad_scan)] and "R_rect_00" in got[str(c2c)] and "1224x370" in got[str(small)]

@@ -337,3 +337,132 @@ def test_workers_write_the_same_maps(tree, tmp_path):
     assert res.computed == {"lidar": 6} and res.complete
     for p in sorted((one / "training").rglob("*.png")):
         np.testing.assert_array_equal(png(two / p.relative_to(one)), png(p))
+
+
+# ----------------------------------------------------------------------------------------- KITTI raw drives
+RAW_DATE = "2011_09_26"
+RAW_DRIVE = f"{RAW_DATE}_drive_0001_sync"
+RAW_FIDS = ("000001", "000002", "000003")  # object frames that share one calibration (a drive has one)
+
+
+def make_raw_date(kitti_samples, root, fids=RAW_FIDS, drive=RAW_DRIVE):
+    """``root/2011_09_26/<drive>/{image_02,velodyne_points}/data/<10 digits>.{png,bin}``: copies of the real object
+    frames ``fids``, and 000001's object calibration written as the raw ``calib_{cam_to_cam,velo_to_cam}.txt`` of
+    the date folder. Returns the drive folder."""
+    import shutil
+
+    d = root / RAW_DATE / drive
+    (d / "image_02" / "data").mkdir(parents=True)
+    (d / "velodyne_points" / "data").mkdir(parents=True)
+    for i, fid in enumerate(fids):
+        image, scan, calib = object_frame(kitti_samples, fid)
+        assert calib.read_text() == object_frame(kitti_samples)[2].read_text()
+        shutil.copyfile(image, d / "image_02" / "data" / f"{i:010d}.png")
+        shutil.copyfile(scan, d / "velodyne_points" / "data" / f"{i:010d}.bin")
+    c = kcalib.read_object_calib(object_frame(kitti_samples)[2])
+    kcalib.write_raw_calib(d.parent / "calib_cam_to_cam.txt", d.parent / "calib_velo_to_cam.txt", c, (1242, 375))
+    return d
+
+
+def written(out) -> list[str]:
+    """Every file below ``out`` except the caches' records, as relative paths."""
+    return sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file() and ".complete" not in p.parts)
+
+
+def test_raw_drive_velodyne_raw_is_the_one_frame_sparse_map(kitti_samples, tmp_path, monkeypatch, capsys):
+    """A raw date folder -> KITTI's depth-completion tree; each velodyne_raw PNG is byte for byte the one-frame
+    mode's sparse.png (object calib of the same numbers), no network is loaded, a rerun and the drive folder skip."""
+    import pipeline.completion.backends as backends
+
+    monkeypatch.setattr(backends, "load_completer", lambda *a, **k: pytest.fail("a network was loaded"))
+    drive = make_raw_date(kitti_samples, tmp_path / "raw")
+    out = tmp_path / "out"
+    argv = ["complete", "--data", str(drive.parent), "--out", str(out), "--what", "sparse",
+            "--weights", str(tmp_path / "missing.pt")]
+    assert main(argv) == 0
+    assert "raw tree, 3 frames: 3 frame-stages computed" in capsys.readouterr().out
+    names = [f"{i:010d}.png" for i in range(3)]
+    assert written(out) == [f"{RAW_DRIVE}/proj_depth/velodyne_raw/image_02/{n}" for n in names]
+    calib = object_frame(kitti_samples)[2]
+    for name, fid in zip(names, RAW_FIDS):
+        image, scan, _ = object_frame(kitti_samples, fid)
+        one = tmp_path / f"one-{fid}"
+        assert main(["complete", "--image", str(image), "--scan", str(scan), "--calib", str(calib), "--out", str(one),
+                     "--what", "sparse"]) == 0
+        got = out / RAW_DRIVE / "proj_depth" / "velodyne_raw" / "image_02" / name
+        assert got.read_bytes() == (one / "sparse.png").read_bytes()
+        assert_sparse_matches(png(got), independent_sparse_u16(image, scan, calib))
+    capsys.readouterr()
+    mtimes = {p: p.stat().st_mtime_ns for p in out.rglob("*.png")}
+    for data in (drive.parent, drive):  # the date folder again, then its drive: one cache, nothing to redo
+        assert main([*argv[:2], str(data), *argv[3:]]) == 0
+        assert "raw tree, 3 frames: 0 frame-stages computed" in capsys.readouterr().out
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*.png")} == mtimes
+
+
+def test_raw_drive_four_maps_split_and_skipped_frames(kitti_samples, zero_residual, tmp_path, capsys,
+                                                      one_torch_thread):
+    from pipeline.runs.complete_frames import complete_tree
+
+    root = tmp_path / "raw"
+    make_raw_date(kitti_samples, root, fids=("000001",), drive=f"{RAW_DATE}_drive_0005_sync")
+    drive = make_raw_date(kitti_samples, tmp_path / "other", fids=("000002", "000003"))
+    drive = drive.rename(root / RAW_DATE / RAW_DRIVE)
+    (drive / "velodyne_points" / "data" / "0000000001.bin").unlink()  # an image without its scan
+    out = tmp_path / "out"
+    res = complete_tree(root / RAW_DATE, out, KINDS, splits=["0001"], weights=zero_residual, device="cpu",
+                        progress=False)
+    assert (res.layout, res.frames, res.complete) == ("raw", 1, True)
+    assert res.skipped == (drive / "velodyne_points" / "data" / "0000000001.bin",)
+    assert written(out) == [f"{RAW_DRIVE}/proj_depth/{k}/image_02/0000000000.png"
+                            for k in ("dense", "dense_pp", "pseudo", "velodyne_raw")]
+    maps = {k: png(out / RAW_DRIVE / "proj_depth" / ("velodyne_raw" if k == "sparse" else k) / "image_02" /
+                   "0000000000.png") for k in KINDS}
+    assert_sparse_matches(maps["sparse"], independent_sparse_u16(*object_frame(kitti_samples, "000002")))
+    assert_dense_consistent(maps, 375 // 3)
+    # the CLI names the skipped frame's missing file; the whole folder of dates holds both drives
+    assert main(["complete", "--data", str(root), "--out", str(out), "--what", "sparse"]) == 0
+    line = capsys.readouterr().out
+    assert "raw tree, 2 frames (1 more skipped, image or scan missing: " in line
+    assert str(drive / "velodyne_points" / "data" / "0000000001.bin") in line
+    assert "1 frame-stages computed" in line  # the other drive's frame; drive 0001's is done
+    assert main(["complete", "--data", str(root / RAW_DATE), "--out", str(out), "--what", "sparse",
+                 "--split", "0007"]) == 2
+    assert "0007" in _one_line_error(capsys, str(root / RAW_DATE))
+    assert main(["complete", "--data", str(drive), "--out", str(out), "--what", "sparse",
+                 "--split", f"{RAW_DATE}_drive_0005_sync"]) == 2
+    _one_line_error(capsys, str(drive))
+
+
+def _cut_scan(drive):
+    bad = drive / "velodyne_points" / "data" / "0000000001.bin"
+    bad.write_bytes(bad.read_bytes()[:1000 * 16 + 5])
+    return bad, "truncated"
+
+
+def _no_velo_to_cam(drive):
+    (drive.parent / "calib_velo_to_cam.txt").unlink()
+    return drive.parent / "calib_velo_to_cam.txt", "raw calibration file not found"
+
+
+def _no_rect_key(drive):
+    c2c = drive.parent / "calib_cam_to_cam.txt"
+    c2c.write_text("".join(ln + "\n" for ln in c2c.read_text().splitlines() if not ln.startswith("R_rect_00")))
+    return c2c, "R_rect_00"
+
+
+def _corrupt_png(drive):
+    bad = drive / "image_02" / "data" / "0000000001.png"
+    bad.write_bytes(bad.read_bytes()[:20])
+    return bad, "not a PNG"
+
+
+@pytest.mark.parametrize("damage", [_cut_scan, _no_velo_to_cam, _no_rect_key, _corrupt_png])
+def test_raw_drive_bad_files_are_one_line_naming_them(kitti_samples, tmp_path, capsys, damage):
+    drive = make_raw_date(kitti_samples, tmp_path / "raw", fids=RAW_FIDS[:2])
+    bad, what = damage(drive)
+    assert main(["complete", "--data", str(drive), "--out", str(tmp_path / "o"), "--what", "sparse"]) == 2
+    err = capsys.readouterr().err
+    errors = [line for line in err.splitlines() if line.startswith("error:")]  # progress bars also write there
+    assert len(errors) == 1 and errors[0].startswith(f"error: {bad}: ") and what in errors[0], err
+    assert "Traceback" not in err
