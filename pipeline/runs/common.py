@@ -47,9 +47,9 @@ class DataSource:
 
 
 def resolve_data(data: Optional[str], kind: LayoutKind, preset: str = "default", seed: int = 0,
-                 workers: int = 1) -> DataSource:
+                 workers: int = 1, extra_parts: tuple[str, ...] = ()) -> DataSource:
     """The ``kind`` layout folder for ``--data`` (None: the embedded world; the part holding ``kind`` is rendered
-    if absent)."""
+    if absent, and so are ``extra_parts`` of it, such as the on-demand sequences ``seq02``)."""
     if data is not None and data != EMBEDDED:
         root = find_layout(Path(data), kind)
         label = f"KITTI-layout data at {Path(data).resolve()}"
@@ -61,7 +61,8 @@ def resolve_data(data: Optional[str], kind: LayoutKind, preset: str = "default",
 
     # the part of the world this layout lives in: a detection run does not render the odometry sequences
     part = "odometry" if kind == "odometry" else "object"
-    world = ensure_world(embedded_root(preset, seed), preset=preset, seed=seed, workers=workers, parts=(part,))
+    world = ensure_world(embedded_root(preset, seed), preset=preset, seed=seed, workers=workers,
+                         parts=(part, *extra_parts))
     return DataSource(find_layout(world, kind), f"synthetic world (preset {preset}, seed {seed})")
 
 

@@ -26,6 +26,11 @@ For ``--seq XX`` of an odometry tree (default: the embedded synthetic world), wi
    ``pipeline eval odometry --gt poses/XX.txt --times sequences/XX/times.txt --format tum --est run_<k>.tum``.
    Monocular after a Sim(3) alignment (its scale is unobservable), the others without alignment.
 
+``--seq`` takes one sequence, a list (``00,02,03``) or ``all`` (every sequence of the tree with ground-truth
+poses; on the embedded world also its on-demand sequences, 02 a highway and 03 a residential loop, rendered
+first). Each runs as above; over several, ``<out>/slam/sequences.{json,md}`` is the paper's Table 6 across them
+(:func:`pipeline.runs.slam_report.summarise_sequences`) and ``<out>/slam/figures/sequences_t_rel.png`` its figure.
+
 Outputs: ``O/summary.json`` (per mode: runs, failures, t_rel / r_rel mean and std over the runs that did not
 fail, tracked share of frames, matched map points and tracking rate, both averaged over every run),
 ``O/runs.json`` (every run), ``O/summary.md`` (the paper's Table 6 layout with its KITTI numbers beside, and
@@ -49,18 +54,21 @@ from pipeline.config import ExperimentConfig, load_config
 from pipeline.config.slam import SLAM_MODES, SlamConfig
 from pipeline.errors import DataError
 from pipeline.fsutil import write_text_atomic
-from pipeline.runs.common import DataSource, add_run_args, resolve_data
+from pipeline.runs.common import EMBEDDED, DataSource, add_run_args, resolve_data
 from pipeline.runs.depth_maps import DEPTH_KINDS, NETWORK_KINDS, DepthItem, completion_weights, ensure_depth_maps
-from pipeline.runs.slam_figures import write_figures
+from pipeline.runs.slam_figures import write_figures, write_sequences_figure
 from pipeline.runs.slam_report import (
     MODES,
     ModeSpec,
     RunRecord,
+    SequenceRecord,
     SlamSummary,
     feed_note,
     markdown_summary,
     score_run,
+    sequences_markdown,
     summarise_mode,
+    summarise_sequences,
 )
 from pipeline.stages import positive_int
 
@@ -79,7 +87,10 @@ def register(groups) -> None:
         "trajectories (run_<k>.txt in KITTI's and run_<k>.tum in TUM's format per mode, both read by evo's CLI) "
         "and figures.")
     add_run_args(p)
-    p.add_argument("--seq", required=True, help="odometry sequence, e.g. 00")
+    p.add_argument("--seq", required=True, metavar="SEQ[,SEQ...]|all",
+                   help="odometry sequence(s): 00, a list such as 00,02,03, or all (every sequence with poses; on the "
+                   "embedded world also the on-demand 02 highway and 03 residential loop, rendered first); several "
+                   "also write <out>/slam/sequences.{json,md}")
     p.add_argument("--modes", default=None, metavar="M1,M2",
                    help=f"comma-separated modes from {', '.join(SLAM_MODES)} (default: config slam.modes)")
     p.add_argument("--runs", type=positive_int, default=None, help="runs per mode (default: config slam.runs, 5)")
@@ -131,23 +142,125 @@ def experiment_config(args: argparse.Namespace) -> ExperimentConfig:
     return cfg
 
 
+def parse_seqs(text: str, available: Sequence[str]) -> list[str]:
+    """``--seq``: ``all`` (every sequence in ``available``), or a comma-separated list of them in the order given;
+    DataError naming an unknown sequence (or one given twice)."""
+    if text.strip() == "all":
+        if not available:
+            raise DataError("--seq all: the tree holds no sequence with ground-truth poses")
+        return list(available)
+    seqs = [t.strip() for t in text.split(",") if t.strip()]
+    if not seqs:
+        raise DataError(f"--seq needs a sequence, a list such as 00,02 or all, got {text!r}")
+    for seq in seqs:
+        if seq not in available:
+            raise DataError(f"unknown sequence {seq!r} (--seq): the data has {', '.join(available) or 'none'} "
+                            "with ground-truth poses")
+    if len(set(seqs)) != len(seqs):
+        raise DataError(f"--seq names a sequence twice: {text!r}")
+    return seqs
+
+
+def _embedded_sequences(preset_name: str) -> tuple[list[str], dict[str, str]]:
+    """The embedded world's sequences (default ones, then on-demand) and the part that renders each on-demand one."""
+    from pipeline.synth.presets import get_preset, on_demand_sequences
+
+    preset = get_preset(preset_name)
+    extra = on_demand_sequences(preset)
+    return [f"{q:02d}" for q in range(preset.odometry_sequences)] + list(extra), {k: v.part for k, v in extra.items()}
+
+
+def sequences_with_poses(root: Path) -> list[str]:
+    """The sequences of an odometry tree that have ground-truth poses (``poses/XX.txt``)."""
+    from pipeline.kitti.layouts import OdometryLayout
+
+    return [q for q in OdometryLayout(root).sequences() if (Path(root) / "poses" / f"{q}.txt").is_file()]
+
+
+def sequence_roles(odometry_root: Path, seqs: Sequence[str]) -> dict[str, tuple[Optional[str], Optional[str]]]:
+    """``{seq: (character, KITTI sequence whose paper figures stand beside it)}``.
+
+    On a synthetic tree (``synth_manifest.json`` beside ``odometry/``): its on-demand sequences' recorded character
+    and counterpart; 00 is urban and stands for KITTI 00 (the SLAM demo's; ``--trajectory`` follows KITTI 00),
+    other default sequences are urban without a counterpart. On real KITTI data each sequence is itself, 01 the
+    highway.
+    """
+    man_path = Path(odometry_root).parent / "synth_manifest.json"
+    if man_path.is_file():
+        man = json.loads(man_path.read_text())
+        on_demand = {f"{int(v['number']):02d}": v for v in man.get("on_demand", {}).values()}
+        out = {}
+        for q in seqs:
+            if q in on_demand:
+                out[q] = (on_demand[q]["character"], on_demand[q].get("kitti_counterpart"))
+            else:
+                out[q] = ("urban", "00" if q == "00" else None)
+        return out
+    return {q: ("highway" if q == "01" else None, q if q in {f"{i:02d}" for i in range(11)} else None) for q in seqs}
+
+
 def run(args: argparse.Namespace) -> int:
     from pipeline.stages import setup_run_log
 
     cfg = experiment_config(args)
     depth_dirs = parse_depth_dirs(args.depth)
-    src = resolve_data(args.data or cfg.data.root, "odometry", cfg.data.synth_preset, cfg.data.synth_seed,
-                       args.workers)
-    out = args.out / "slam" / args.seq
-    setup_run_log(out)
-    report = run_slam(src, args.seq, cfg, out, weights=args.weights, depth_dirs=depth_dirs, workers=args.workers,
-                      shard=args.shard, cache_dir=args.out / "cache" / "slam")
-    if report is None:
-        print(f"shard {args.shard} done; frames of other shards are still to export before ORB-SLAM runs")
-        return 0
-    print(report.markdown)
-    print(f"summary: {out / 'summary.json'}")
+    data = args.data or cfg.data.root
+    extra_parts: tuple[str, ...] = ()
+    if data is None or data == EMBEDDED:  # the sequences are known before anything is rendered
+        known, parts = _embedded_sequences(cfg.data.synth_preset)
+        seqs = parse_seqs(args.seq, known)
+        extra_parts = tuple(parts[q] for q in seqs if q in parts)
+    src = resolve_data(data, "odometry", cfg.data.synth_preset, cfg.data.synth_seed, args.workers,
+                       extra_parts=extra_parts)
+    if not (data is None or data == EMBEDDED):
+        listed = sequences_with_poses(src.root)
+        one = args.seq.strip()
+        # a single sequence without poses goes on to run_slam, which says what is missing (as before)
+        seqs = [one] if "," not in one and one != "all" and one not in listed else parse_seqs(args.seq, listed)
+    several = len(seqs) > 1 or args.seq.strip() == "all"
+    reports: dict[str, SlamReport] = {}
+    for seq in seqs:
+        out = args.out / "slam" / seq
+        setup_run_log(out)
+        report = run_slam(src, seq, cfg, out, weights=args.weights, depth_dirs=depth_dirs, workers=args.workers,
+                          shard=args.shard, cache_dir=args.out / "cache" / "slam")
+        if report is None:
+            print(f"shard {args.shard} of sequence {seq} done; frames of other shards are still to export before "
+                  "ORB-SLAM runs")
+            continue
+        reports[seq] = report
+        print(report.markdown)
+        print(f"summary: {out / 'summary.json'}")
+    if several and len(reports) == len(seqs):
+        cross = write_sequences_summary(args.out / "slam", src, reports)
+        print(cross.markdown)
+        print(f"across sequences: {cross.json_path}")
     return 0
+
+
+@dataclass(frozen=True)
+class SequencesReport:
+    """What the cross-sequence summary wrote."""
+
+    summary: dict
+    markdown: str
+    json_path: Path
+    figure: Optional[Path]
+
+
+def write_sequences_summary(slam_dir: Path, src: DataSource, reports: dict[str, "SlamReport"]) -> SequencesReport:
+    """``slam_dir/sequences.{json,md}`` and ``figures/sequences_t_rel.png`` from the sequences' reports."""
+    roles = sequence_roles(src.root, list(reports))
+    records = [SequenceRecord(seq, *roles[seq], frames=rep.frames,
+                              runs={m: [RunRecord.from_json(d) for d in runs] for m, runs in rep.runs.items()})
+               for seq, rep in reports.items()]
+    cross = summarise_sequences(records, src.label, src.is_synthetic)
+    as_json = cross.to_json()
+    md = sequences_markdown(cross)
+    write_text_atomic(slam_dir / "sequences.json", json.dumps(as_json, indent=2) + "\n")
+    write_text_atomic(slam_dir / "sequences.md", md)
+    figure = write_sequences_figure(slam_dir / "figures" / "sequences_t_rel.png", cross)
+    return SequencesReport(as_json, md, slam_dir / "sequences.json", figure)
 
 
 # ----------------------------------------------------------------------------------------- inputs
@@ -367,6 +480,7 @@ class SlamReport:
     markdown: str
     out_dir: Path
     figures: tuple[Path, ...]
+    frames: int = 0
 
 
 def run_slam(src: DataSource, seq: str, cfg: ExperimentConfig, out: Path, weights: Optional[Path] = None,
@@ -440,4 +554,4 @@ def run_slam(src: DataSource, seq: str, cfg: ExperimentConfig, out: Path, weight
     write_text_atomic(out / "summary.md", md)
     figures = write_figures(out / "figures", inp.gt_cam0[: inp.n_frames], inp.poses_path, summary, records,
                             times_path=inp.times_path)
-    return SlamReport(summary.to_json(), runs_json, md, out, tuple(figures))
+    return SlamReport(summary.to_json(), runs_json, md, out, tuple(figures), inp.n_frames)

@@ -7,7 +7,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from pipeline.runs.slam_report import MODES, RunRecord, SlamSummary
+from pipeline.runs.slam_report import MODES, CrossSummary, RunRecord, SlamSummary
 
 
 def representative_run(records: Sequence[RunRecord]) -> RunRecord | None:
@@ -58,4 +58,47 @@ def write_figures(fig_dir: Path, gt_cam0: np.ndarray, gt_path: Path, summary: Sl
     return written
 
 
-__all__ = ["representative_run", "write_figures"]
+def write_sequences_figure(path: Path, cross: CrossSummary) -> Path | None:
+    """t_rel [%] per sequence and mode, bars at the mean with the runs' std as error bars; a mode whose runs all
+    failed is marked 'failed', one with no scored run 'n/a'. None (nothing written) when no mode ran."""
+    from matplotlib.figure import Figure
+
+    from pipeline.fsutil import atomic_path
+
+    seqs = list(cross.modes)
+    modes = [m for m in MODES if any(m in cross.modes[q] for q in seqs)]
+    if not seqs or not modes:
+        return None
+    fig = Figure(figsize=(max(6.0, 1.6 * len(seqs) * max(1, len(modes)) / 3), 4.5), constrained_layout=True)
+    ax = fig.add_subplot(111)
+    width = 0.8 / len(modes)
+    top = max([e.t_rel_pct.mean + (e.t_rel_pct.std or 0) for q in seqs for e in cross.modes[q].values()
+               if e.t_rel_pct.mean is not None] or [1.0])
+    for k, mode in enumerate(modes):
+        x = np.arange(len(seqs)) + (k - (len(modes) - 1) / 2) * width
+        for xi, q in zip(x, seqs):
+            e = cross.modes[q].get(mode)
+            if e is None:
+                continue
+            if e.t_rel_pct.mean is None:
+                ax.text(xi, 0.02 * top, "failed" if e.all_failed else "n/a", rotation=90, ha="center", va="bottom",
+                        fontsize=7)
+                continue
+            ax.bar(xi, e.t_rel_pct.mean, width, yerr=e.t_rel_pct.std, capsize=3, color=f"C{k}",
+                   label=MODES[mode].label if q == next(s for s in seqs if mode in cross.modes[s]) else None)
+    kinds = {q: (cross.sequences[q].character or "").replace("_", " ") for q in seqs}
+    ax.set_xticks(np.arange(len(seqs)), [f"{q}\n{kinds[q]}" if kinds[q] else q for q in seqs])
+    ax.set_ylabel("t_rel [%] (mean ± std over runs)")
+    ax.set_ylim(0, top * 1.15)
+    ax.grid(True, axis="y", alpha=0.3)
+    if ax.get_legend_handles_labels()[1]:
+        ax.legend(fontsize=8)
+    ax.set_title(f"ORB-SLAM3 across sequences - {cross.data}", fontsize=9)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
+    return path
+
+
+__all__ = ["representative_run", "write_figures", "write_sequences_figure"]

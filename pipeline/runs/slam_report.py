@@ -313,5 +313,196 @@ def markdown_summary(summary: SlamSummary, is_synthetic: bool,
     return "\n".join(lines) + "\n"
 
 
+# ----------------------------------------------------------------------------------------- across sequences
+@dataclass(frozen=True)
+class SequenceRecord:
+    """One sequence's runs, as the cross-sequence report takes them.
+
+    ``character``: ``urban``, ``highway``, ``residential_loop`` (the synthetic world's kinds), ``highway`` for
+    real KITTI 01, else None. ``kitti_seq``: the real KITTI sequence whose Table 6 figures stand beside it (on
+    KITTI the sequence itself; on the synthetic world the one it plays the role of; None: none). ``runs``: mode
+    -> its runs' records, in the order the modes ran.
+    """
+
+    seq: str
+    character: Optional[str]
+    kitti_seq: Optional[str]
+    frames: int
+    runs: Mapping[str, Sequence[RunRecord]]
+
+
+DENSE_MODES = ("rgbd_dense", "rgbd_dense_pp")
+HIGHWAY_RATIO = 2.0
+"""The highway's t_rel counts as a large error when it is at least this many times the mode's mean over the
+other sequences (the paper's: 45.70 % on KITTI 01 against 0.46-1.33 % elsewhere for +OursD(w/o PP))."""
+
+
+@dataclass(frozen=True)
+class HighwayCheck:
+    """A dense mode on the highway against the same mode on the other sequences: t_rel [%] means (None: not
+    scored), and the ratio of the two (None when either is missing)."""
+
+    mode: str
+    seq: str
+    t_rel_pct: Optional[float]
+    failures: int
+    runs: int
+    others_t_rel_pct: Optional[float]
+    ratio: Optional[float]
+
+    def to_json(self) -> dict:
+        return {"mode": self.mode, "seq": self.seq, "t_rel_pct": self.t_rel_pct, "failures": self.failures,
+                "runs": self.runs, "others_t_rel_pct": self.others_t_rel_pct, "ratio": self.ratio}
+
+
+@dataclass(frozen=True)
+class CrossSummary:
+    """``sequences.json``: each sequence's mode summaries, the paper's KITTI figures apart, the highway check."""
+
+    data: str
+    is_synthetic: bool
+    sequences: Mapping[str, SequenceRecord]
+    modes: Mapping[str, Mapping[str, ModeSummary]]
+    highway: tuple[HighwayCheck, ...]
+    observation: str
+
+    def to_json(self) -> dict:
+        paper = paper_table6()
+        seqs = {}
+        for seq, rec in self.sequences.items():
+            kitti = {}
+            for mode in self.modes[seq]:
+                row = MODES[mode].paper_row
+                cell = paper[row]["seqs"].get(rec.kitti_seq) if row and rec.kitti_seq else None
+                kitti[mode] = (None if row is None or rec.kitti_seq not in paper[row]["seqs"] else
+                               "failure" if cell is None else {"t_rel_pct": cell[0], "r_rel_deg_per_100m": cell[1]})
+            seqs[seq] = {"character": rec.character, "frames": rec.frames,
+                         "modes": {m: e.to_json() for m, e in self.modes[seq].items()},
+                         "paper_kitti": {"seq": rec.kitti_seq, "modes": kitti}}
+        used = {m for ms in self.modes.values() for m in ms}
+        return {"data": self.data, "synthetic": self.is_synthetic, "sequences": seqs,
+                "paper_kitti_mp": {m: paper[MODES[m].paper_row]["mp"] for m in MODES if m in used
+                                   and MODES[m].paper_row},
+                "paper_note": "paper_kitti: the paper's Table 6 on real KITTI (ORB-SLAM2, 25 runs), not these runs",
+                "highway": {"checks": [c.to_json() for c in self.highway], "observation": self.observation}}
+
+
+def _mean_of(values) -> Optional[float]:
+    vals = [v for v in values if v is not None]
+    return float(np.mean(vals)) if vals else None
+
+
+def highway_checks(sequences: Sequence[SequenceRecord], modes: Mapping[str, Mapping[str, ModeSummary]]
+                   ) -> tuple[HighwayCheck, ...]:
+    """Each dense mode on each highway sequence against its mean t_rel over the sequences that are not highways."""
+    out = []
+    for rec in sequences:
+        if rec.character != "highway":
+            continue
+        for mode in DENSE_MODES:
+            if mode not in modes[rec.seq]:
+                continue
+            here = modes[rec.seq][mode]
+            others = _mean_of(modes[o.seq][mode].t_rel_pct.mean for o in sequences
+                              if o.character != "highway" and mode in modes[o.seq])
+            t = here.t_rel_pct.mean
+            ratio = t / others if t is not None and others else None
+            out.append(HighwayCheck(mode, rec.seq, t, here.failures, here.runs, others, ratio))
+    return tuple(out)
+
+
+def highway_observation(checks: Sequence[HighwayCheck], sequences: Sequence[SequenceRecord]) -> str:
+    """The paper's highway observation (dense depth gives a large error on KITTI 01) checked on these numbers, in
+    words computed from them."""
+    paper = paper_table6()
+    hw = [r for r in sequences if r.character == "highway"]
+    if not hw:
+        return ("No highway sequence among these, so the paper's highway observation (dense depth with a large "
+                "error on KITTI 01) is not checked here.")
+    if not checks:
+        return (f"No dense-depth mode ran on the highway sequence {hw[0].seq}, so the paper's highway observation "
+                "is not checked here.")
+    parts = []
+    for c in checks:
+        label = MODES[c.mode].label
+        kitti = next((r.kitti_seq for r in hw if r.seq == c.seq), None)
+        ref = paper[MODES[c.mode].paper_row]["seqs"].get(kitti) if kitti else None
+        ref_txt = f" (paper, real KITTI {kitti}: {ref[0]:.2f} %)" if ref else ""
+        if c.failures == c.runs:
+            parts.append(f"{label} failed on every run ({c.runs}) of the highway {c.seq}{ref_txt}: the observation "
+                         "holds in its strongest form (tracking lost, not only a large error).")
+        elif c.t_rel_pct is None:
+            parts.append(f"{label} on the highway {c.seq} could not be scored ({c.failures}/{c.runs} runs failed), "
+                         "so the observation is undecided for it.")
+        elif c.ratio is None:
+            parts.append(f"{label} on the highway {c.seq}: t_rel {c.t_rel_pct:.2f} %{ref_txt}; no other sequence "
+                         "was scored with it, so there is nothing to compare with.")
+        else:
+            verdict = "holds" if c.ratio >= HIGHWAY_RATIO else "does not hold"
+            parts.append(f"{label} on the highway {c.seq}: t_rel {c.t_rel_pct:.2f} % against {c.others_t_rel_pct:.2f} "
+                         f"% on the other sequences (mean), {c.ratio:.1f}x{ref_txt}; the paper's observation (a large "
+                         f"error on the highway, taken as at least {HIGHWAY_RATIO:g}x) {verdict} here.")
+    return " ".join(parts)
+
+
+def summarise_sequences(sequences: Sequence[SequenceRecord], data: str, is_synthetic: bool) -> CrossSummary:
+    """The cross-sequence summary of the sequences' run records (pure: nothing is read)."""
+    if len({r.seq for r in sequences}) != len(sequences):
+        raise ValueError("a sequence appears twice")
+    modes = {r.seq: {m: summarise_mode(recs) for m, recs in r.runs.items()} for r in sequences}
+    checks = highway_checks(sequences, modes)
+    return CrossSummary(data, is_synthetic, {r.seq: r for r in sequences}, modes, checks,
+                        highway_observation(checks, sequences))
+
+
+CHARACTER_WORDS = {"urban": "urban", "highway": "highway", "residential_loop": "residential loop"}
+
+
+def _ms(s: MeanStd, several: bool) -> str:
+    return "n/a" if s.mean is None else f"{s.mean:.2f}" + (f" ± {s.std:.2f}" if several else "")
+
+
+def sequences_markdown(cross: CrossSummary) -> str:
+    """``sequences.md``: the paper's Table 6 across sequences, these runs apart from the paper's KITTI figures."""
+    paper = paper_table6()
+    lines = ["# ORB-SLAM3 across odometry sequences (the paper's Table 6)", "", f"**Data: {cross.data}.**"]
+    if cross.is_synthetic:
+        lines.append("These numbers come from the synthetic world, not from KITTI: they are not KITTI results. "
+                     "On the synthetic world 02 (a highway) plays the role of KITTI's 01 and 03 (a residential "
+                     "loop) that of a residential loop such as KITTI's 07; the *paper* columns show the paper's "
+                     "figures for that KITTI sequence, for reference only.")
+    else:
+        lines.append("The *paper* columns are the paper's figures for the same KITTI sequence, for reference.")
+    head = ["sequence", "kind", "mode", "t_rel [%]", "r_rel [deg/100m]", "failed runs", "tracked frames", "MP",
+            "paper: KITTI seq", "paper: t_rel / r_rel", "paper: MP"]
+    rows = []
+    for seq, rec in cross.sequences.items():
+        for mode, e in cross.modes[seq].items():
+            spec = MODES[mode]
+            several = e.runs - e.failures > 1
+            if e.all_failed:
+                t = r = "-"
+            else:
+                t, r = _ms(e.t_rel_pct, several), _ms(e.r_rel_deg_per_100m, several)
+            tracked = "n/a" if e.tracked_frac is None else f"{100 * e.tracked_frac:.1f}%"
+            kitti = rec.kitti_seq or "-"
+            pcell = ("not in the paper" if spec.paper_row is None else
+                     "-" if rec.kitti_seq is None else _paper_cell(spec.paper_row, rec.kitti_seq, paper))
+            pmp = str(paper[spec.paper_row]["mp"]) if spec.paper_row else "-"
+            rows.append([seq, CHARACTER_WORDS.get(rec.character or "", rec.character or "-"), spec.label, t, r,
+                         f"{e.failures}/{e.runs}", tracked, _fmt(e.matched_points, 0), kitti, pcell, pmp])
+    lines += ["", markdown_table(head, rows), ""]
+    lines.append("t_rel / r_rel: mean ± std (population) over the runs that did not fail, the KITTI devkit's errors "
+                 "over 100-800 m segments (monocular after a Sim(3) alignment); '-': every run failed; n/a: no run "
+                 "could be scored (e.g. a sequence shorter than 100 m). Tracked frames and MP (mean tracked map "
+                 "points per frame) are means over every run. The paper's columns are its Table 6 on real KITTI "
+                 "(ORB-SLAM2, 25 runs; its MP is one figure per mode over all sequences), never these runs.")
+    lines += ["", "## The highway", "", cross.observation]
+    frames = ", ".join(f"{seq} {rec.frames}" for seq, rec in cross.sequences.items())
+    lines += ["", f"Frames per sequence: {frames}. Per-sequence details: `<seq>/summary.md`."]
+    return "\n".join(lines) + "\n"
+
+
 __all__ = ["ModeSpec", "MODES", "paper_table6", "RunRecord", "score_run", "MeanStd", "ModeSummary",
-           "summarise_mode", "SlamSummary", "feed_note", "markdown_summary"]
+           "summarise_mode", "SlamSummary", "feed_note", "markdown_summary", "SequenceRecord", "HighwayCheck",
+           "CrossSummary", "highway_checks", "highway_observation", "summarise_sequences", "sequences_markdown"]

@@ -28,7 +28,8 @@ def register(groups) -> None:
     p.add_argument("--parts", default="object,odometry", metavar="LIST",
                    help="what to render: object (object/ and depth_completion/, the drives), odometry (the "
                    "sequences), or both (default %(default)s); a part added later joins the finished tree (street presets "
-                   "only; the indoor preset ignores it)")
+                   "only; the indoor preset ignores it). seq02 (a highway) and seq03 (a residential loop) are "
+                   "sequences rendered only when named here or when a SLAM command asks for them")
     p.add_argument("--force", action="store_true", help="re-render even if OUT holds a finished tree")
     p.set_defaults(func=run)
 
@@ -47,6 +48,7 @@ def run(args: argparse.Namespace) -> int:
     held = [f"{c['object_train']} + {c['object_val']} object frames"] if "object_train" in c else []
     if "odometry_frames" in c:
         held.append(f"{c['odometry_sequences']} sequences ({c['odometry_frames']} frames)")
+    held += [f"sequence {k[3:5]} ({v} frames)" for k, v in sorted(c.items()) if k.startswith("seq") and k.endswith("_frames")]
     print(f"{res.root}: synthetic world {what}: {', '.join(held)}")
     if st.get("points"):
         print(f"  points per scan {st['points']['mean']:.0f}, sparse density {100 * st['sparse_density']['mean']:.2f} %, "

@@ -148,6 +148,52 @@ PRESETS: dict[str, SynthPreset] = {
 }
 
 
+@dataclass(frozen=True)
+class OnDemandSequence:
+    """An odometry sequence of a character of its own, rendered only when a command asks for it (its part
+    ``seqNN`` of the tree), never by the default render, so the rest of the tree does not change.
+
+    ``character``: ``highway`` (open sky, long straight stretches at highway speed, guard rails, sparse poles and
+    distant terrain instead of facades) or ``residential_loop`` (low houses, trees, parked cars, a route round a
+    block that ends a few metres from its start). ``frames``: how many frames are rendered; ``route_frames``: the
+    frames the loop's lap takes (the block is sized for them; None: ``frames``), so that a short sequence can be
+    the start of a full lap (the tiny preset's). ``kitti_counterpart``: the real KITTI sequence whose role it
+    plays (reports put the paper's figures for that sequence beside its numbers, labelled as KITTI's).
+    """
+
+    number: int = field(metadata={"min": 0, "max": 99})
+    character: str
+    frames: int = field(metadata={"min": 2})
+    kitti_counterpart: Optional[str] = None
+    route_frames: Optional[int] = None
+
+    @property
+    def seq(self) -> str:
+        return f"{self.number:02d}"
+
+    @property
+    def part(self) -> str:
+        """The tree part that renders it (``pipeline data synth --parts seqNN``)."""
+        return f"seq{self.number:02d}"
+
+
+SEQUENCE_CHARACTERS = ("highway", "residential_loop")
+#: On-demand sequences per preset, numbered after the preset's own. 02 plays the role of KITTI's 01 (the highway
+#: where every depth input fails in the paper's Table 6); 03 of a residential loop such as KITTI's 07. The tiny
+#: preset's are 10-frame starts of the same kinds of route (the tests).
+ON_DEMAND_SEQUENCES: dict[str, tuple[OnDemandSequence, ...]] = {
+    "tiny": (OnDemandSequence(2, "highway", 10, "01"), OnDemandSequence(3, "residential_loop", 10, "07", 250)),
+    "default": (OnDemandSequence(2, "highway", 250, "01"), OnDemandSequence(3, "residential_loop", 250, "07")),
+    "large": (OnDemandSequence(2, "highway", 1100, "01"), OnDemandSequence(3, "residential_loop", 500, "07")),
+}
+
+
+def on_demand_sequences(preset: SynthPreset) -> dict[str, OnDemandSequence]:
+    """``{"02": spec, ...}``: the on-demand sequences of ``preset`` (none for a preset not named here)."""
+    specs = ON_DEMAND_SEQUENCES.get(preset.name, ()) if PRESETS.get(preset.name) == preset else ()
+    return {s.seq: s for s in specs if s.number >= preset.odometry_sequences}
+
+
 def get_preset(name: str) -> SynthPreset:
     if name not in PRESETS:
         raise ConfigError(f"unknown synth preset {name!r} (known: {', '.join(PRESETS)})", "preset")

@@ -29,7 +29,7 @@ from pipeline.kitti.geometry import (
 )
 from pipeline.synth import meshes as M
 from pipeline.synth.labels import LabelRules, ObjectView, bbox_of_pixels, build_labels, truncation
-from pipeline.synth.presets import SynthPreset
+from pipeline.synth.presets import OnDemandSequence, SynthPreset
 from pipeline.synth.raycast import Caster, cast_mesh_alone
 from pipeline.synth.scene import VIEW_RANGE_M, AgentPose, World, build_world
 from pipeline.synth.sensors import CameraImage, Rig, box_pixels, render_camera, scan_lidar
@@ -37,10 +37,13 @@ from pipeline.synth.textures import TextureBank
 from pipeline.synth.trajectory import (
     FRAME_DT_S,
     drive_along,
+    highway_path,
+    loop_shape,
     path_through,
     planar_poses,
     planar_track_from_kitti,
     procedural_path,
+    sized_loop,
     speed_profile,
 )
 
@@ -97,6 +100,37 @@ def sequence_setup(seed: int, seq: int, n_frames: int, camera_height_m: float,
     if trajectory is not None:
         return _following(words, load_trajectory(Path(trajectory), n_frames), camera_height_m)
     return _procedural(words, n_frames, camera_height_m)
+
+
+HIGHWAY_MPS = (24.0, 27.0)
+"""Cruise speed range of the highway sequence [m/s] (KITTI's 01 drives about 25 m/s)."""
+RESIDENTIAL_MPS = 8.0
+LOOP_START_M, LOOP_END_GAP_M = 0.5, 1.0  # where the ego starts on the lap, and how far before the start it stops
+
+
+@lru_cache(maxsize=2)
+def on_demand_setup(seed: int, spec: OnDemandSequence, camera_height_m: float) -> Setup:
+    """An on-demand sequence (:class:`pipeline.synth.presets.OnDemandSequence`): a highway, or a lap round a
+    residential block sized so that its ``route_frames`` end ``LOOP_END_GAP_M`` before the lap's start."""
+    words = (seed, SEQUENCE, spec.number)
+    rng = np.random.default_rng(np.random.SeedSequence(list(words) + [0]))
+    if spec.character == "highway":
+        cruise = rng.uniform(*HIGHWAY_MPS)
+        n = spec.frames
+        path = highway_path(rng, BACK_M + n * cruise * FRAME_DT_S * 1.05 + AHEAD_M)
+        s = drive_along(path, speed_profile(path, cruise), BACK_M, n)
+    elif spec.character == "residential_loop":
+        path, s = sized_loop(loop_shape(rng), spec.route_frames or spec.frames, RESIDENTIAL_MPS, 3.0, LOOP_START_M,
+                             LOOP_END_GAP_M)
+        if spec.frames > len(s):
+            raise DataError(f"sequence {spec.seq}: the lap takes {len(s)} frames, {spec.frames} asked for")
+        s = s[: spec.frames]
+    else:
+        raise DataError(f"unknown sequence character {spec.character!r}")
+    xy, h = path.at(s)
+    times = np.arange(len(s)) * FRAME_DT_S
+    world = build_world(path, times, s, words, character=spec.character)
+    return Setup(world, planar_poses(xy, h, camera_height_m), times, words)
 
 
 def frame_rng(seed_words: tuple[int, ...], frame: int, purpose: int) -> np.random.Generator:

@@ -15,7 +15,7 @@ positions (:meth:`World.static_near`) without changing any ray within ``VIEW_RAN
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from typing import Optional
 
@@ -873,20 +873,153 @@ def _add_agents(path: RoadPath, rng: np.random.Generator, duration_s: float, ego
     return agents
 
 
-def build_world(path: RoadPath, ego_times: np.ndarray, ego_s: np.ndarray, seed_words: tuple[int, ...]) -> World:
-    """The world along ``path`` for an ego driving ``ego_s`` (arc lengths) at ``ego_times`` [s]."""
+HOUSE_ROWS = (  # (front garden [m], depth [m], floors above the ground floor): low houses, a second row behind
+    ((2.0, 7.0), (8.0, 12.0), (0, 2)),
+    ((20.0, 30.0), (8.0, 12.0), (0, 2)),
+)
+
+
+def _add_houses(b: _Builder, path: RoadPath, index: RoadIndex, occ: Occupancy, rng: np.random.Generator) -> None:
+    """Detached low houses (one or two storeys, pitched roofs) behind front gardens, with gaps between them."""
+    for (garden_m, depth_m, floors_n), (sign, kerb) in ((r, k) for r in HOUSE_ROWS
+                                                        for k in ((-1.0, XS.right_kerb), (1.0, XS.left_kerb))):
+        s = rng.uniform(0, 8)
+        while s < path.length:
+            width = rng.uniform(8, 13)
+            p, h = path.at(np.array([s + width / 2]))
+            f = np.array([np.cos(h[0]), np.sin(h[0])])
+            left = np.array([-f[1], f[0]])
+            near = kerb + sign * (XS.sidewalk + rng.uniform(*garden_m))
+            far = near + sign * rng.uniform(*depth_m)
+            c = p[0]
+            corners = np.array([c - f * width / 2 + left * near, c + f * width / 2 + left * near,
+                                c + f * width / 2 + left * far, c - f * width / 2 + left * far])
+            if _area(corners) < 0:
+                corners = corners[::-1]
+            edges = np.vstack([corners[k] + (corners[(k + 1) % 4] - corners[k]) * t
+                               for k in range(4) for t in np.linspace(0, 1, 8, endpoint=False)])
+            if index.in_band(edges, *XS.street_band).any() or not occ.free(corners):
+                s += 2.0
+                continue
+            occ.add(corners)
+            style = int(rng.integers(len(FACADE_STYLES)))
+            st = FACADE_STYLES[style]
+            height = st.ground_m + int(rng.integers(*floors_n)) * st.floor_m
+            tint = BUILDING_TINTS[rng.integers(len(BUILDING_TINTS))] * rng.uniform(0.85, 1.1)
+            _building(b, corners, height, style, tint)
+            # a pitched roof over the depth: corners k and 3 - k share a side across the depth in either order
+            ridge = corners + 0.48 * (corners[::-1] - corners)
+            rv, rf = M.prism(corners, ridge, height, height + rng.uniform(1.8, 3.2))
+            b.add(M.part(rv, rf, Material.ROOF, (0.55, 0.3, 0.25) if rng.random() < 0.6 else (0.35, 0.35, 0.38),
+                         instance=b.instance()))
+            s += width + rng.uniform(3, 12)
+
+
+def _add_highway_verges(b: _Builder, path: RoadPath, rng: np.random.Generator) -> np.ndarray:
+    """The asphalt plane, grass verges from the carriageway's edges out to 150 m, and distant low hills."""
+    lo, hi = path.xy.min(axis=0) - 500, path.xy.max(axis=0) + 500
+    gv = np.array([[lo[0], lo[1], 0.0], [hi[0], lo[1], 0.0], [hi[0], hi[1], 0.0], [lo[0], hi[1], 0.0]])
+    b.add(M.part(gv, np.array([[0, 1, 2], [0, 2, 3]]), Material.ASPHALT), always=True)
+    for side, (a, z) in enumerate(((XS.right_kerb, -VIEW_RANGE_M), (XS.left_kerb, VIEW_RANGE_M))):
+        V, F, pc, _ = _band_strip(path, a, z, 0.02, 0.02, 40)
+        b.add_pieces(M.part(V, F, Material.GRASS, (1.05, 1.0, 0.85)), (side + 1) * 10 ** 7 + pc)
+    sv, sf = M.icosphere(2)
+    for sign in (-1.0, 1.0):  # hills far beside the road: terrain, not structures
+        s = rng.uniform(0, 150)
+        while s < path.length:
+            r, hgt = rng.uniform(40, 80), rng.uniform(8, 25)
+            p, _ = path.offset(np.array([s]), np.array([sign * (r + rng.uniform(25, 60))]))
+            v = sv * [r, r * rng.uniform(0.6, 1.0), hgt] + [p[0, 0], p[0, 1], -0.25 * hgt]
+            b.add(M.part(v, sf, Material.GRASS, np.array([0.9, 1.0, 0.8]) * rng.uniform(0.8, 1.1)))
+            s += rng.uniform(100, 250)
+    return np.zeros((2, len(path.s)), bool)
+
+
+def _add_highway_furniture(b: _Builder, path: RoadPath, rng: np.random.Generator) -> None:
+    """Guard rails (a beam on posts every 4 m) along both edges, sparse tall poles with signs, distant trees."""
+    for sign, kerb in ((-1.0, XS.right_kerb), (1.0, XS.left_kerb)):
+        lat = kerb + sign * 0.7
+        V, F, pc, _ = _band_strip(path, lat, lat, 0.5, 0.8, 16)
+        b.add_pieces(M.part(V, F, Material.METAL, (0.75, 0.76, 0.78)), (3 + sign) * 10 ** 7 + pc)
+        pv, pf = M.box(-0.06, -0.06, 0.0, 0.06, 0.06, 0.75)
+        for s in np.arange(rng.uniform(0, 4), path.length, 4.0):
+            p, h = path.offset(np.array([s]), np.array([lat + sign * 0.12]))
+            b.add(M.part(pv, pf, Material.METAL, (0.5, 0.5, 0.52)).transformed(M.rot_z(h[0]), [p[0, 0], p[0, 1], 0.0]))
+        s = rng.uniform(20, 120)
+        while s < path.length:  # a tall pole with a sign plate, now and then
+            p, h = path.offset(np.array([s]), np.array([kerb + sign * rng.uniform(2.5, 4.0)]))
+            inst = b.instance()
+            H = rng.uniform(6.0, 9.0)
+            pole_v, pole_f = M.cylinder(0.1, 0.0, H, sides=8)
+            plate = M.box(-0.05, -1.0, H - 1.6, 0.05, 1.0, H)
+            mesh = M.concat([M.part(pole_v, pole_f, Material.METAL, instance=inst),
+                             M.part(*plate, Material.SIGN, (0.05, 0.35, 0.15), inst, param=1)])
+            b.add(mesh.transformed(M.rot_z(h[0] + (np.pi if sign < 0 else 0.0)), [p[0, 0], p[0, 1], 0.0]))
+            s += rng.uniform(150, 400)
+        s = rng.uniform(0, 60)
+        while s < path.length:  # clumps of trees well away from the carriageway
+            for _ in range(int(rng.integers(2, 6))):
+                p, _ = path.offset(np.array([s + rng.uniform(-8, 8)]), np.array([sign * rng.uniform(35, 70)]))
+                _tree(b, p[0], 0.02, rng)
+            s += rng.uniform(60, 160)
+
+
+def _add_highway_agents(path: RoadPath, rng: np.random.Generator, duration_s: float) -> list[Agent]:
+    """Oncoming traffic at highway speed, a lead car in the ego lane and now and then one behind."""
+    agents: list[Agent] = []
+
+    def add(kind: str, lateral: float, s0: float, speed: float, facing: int, **kw) -> None:
+        agents.append(Agent(len(agents), kind, lateral, s0, speed, facing, int(rng.integers(2 ** 31)), **kw))
+
+    s = rng.uniform(0, 100)
+    while s < path.length + 30 * duration_s:
+        v = rng.uniform(22, 32)
+        add("Van" if rng.random() < 0.2 else "Car", XS.opposite_lane + rng.normal(0, 0.15), s, -v, -1)
+        s += rng.uniform(80, 300)
+    add("Van" if rng.random() < 0.3 else "Car", rng.normal(0, 0.1), 0.0, 0.0, 1,
+        follow=(rng.uniform(30, 60), rng.uniform(0, 8), rng.uniform(10, 25)))
+    if rng.random() < 0.5:
+        add("Car", rng.normal(0, 0.1), 0.0, 0.0, 1, follow=(-rng.uniform(25, 45), rng.uniform(0, 5), rng.uniform(10, 25)))
+    return agents
+
+
+WORLD_CHARACTERS = ("urban", "highway", "residential_loop")
+
+
+def build_world(path: RoadPath, ego_times: np.ndarray, ego_s: np.ndarray, seed_words: tuple[int, ...],
+                character: str = "urban") -> World:
+    """The world along ``path`` for an ego driving ``ego_s`` (arc lengths) at ``ego_times`` [s].
+
+    ``character``: ``urban`` (the drives and sequences 00 / 01: facades, shops, street furniture), ``highway``
+    (grass verges, guard rails, sparse poles, distant hills and trees: open sky, few structures near the road)
+    or ``residential_loop`` (the urban street with low houses instead of blocks, and no car driving with the
+    ego: on a closed lap it would vanish where the road's two ends meet).
+    """
+    if character not in WORLD_CHARACTERS:
+        raise ValueError(f"unknown world character {character!r} (known: {', '.join(WORLD_CHARACTERS)})")
     rng = _rng(seed_words, 1)
     index = RoadIndex(path)
     occ = Occupancy()
     b = _Builder()
-    ok = _add_ground_and_slabs(b, path, index, _rng(seed_words, 2))
-    _add_markings(b, path, index)
-    _add_crossings_and_arrows(b, path, index, _rng(seed_words, 6))
-    _add_trees_and_poles(b, path, index, occ, _rng(seed_words, 3))
-    _add_furniture(b, path, index, occ, _rng(seed_words, 7))
-    _add_buildings(b, path, index, occ, _rng(seed_words, 4))
-    agents = _add_agents(path, _rng(seed_words, 5), float(ego_times[-1] - ego_times[0]),
-                         (float(ego_s.min()), float(ego_s.max())))
+    duration_s = float(ego_times[-1] - ego_times[0])
+    if character == "highway":
+        ok = _add_highway_verges(b, path, _rng(seed_words, 2))
+        _add_markings(b, path, index)
+        _add_highway_furniture(b, path, _rng(seed_words, 3))
+        agents = _add_highway_agents(path, _rng(seed_words, 5), duration_s)
+    else:
+        ok = _add_ground_and_slabs(b, path, index, _rng(seed_words, 2))
+        _add_markings(b, path, index)
+        _add_crossings_and_arrows(b, path, index, _rng(seed_words, 6))
+        _add_trees_and_poles(b, path, index, occ, _rng(seed_words, 3))
+        _add_furniture(b, path, index, occ, _rng(seed_words, 7))
+        if character == "residential_loop":
+            _add_houses(b, path, index, occ, _rng(seed_words, 4))
+        else:
+            _add_buildings(b, path, index, occ, _rng(seed_words, 4))
+        agents = _add_agents(path, _rng(seed_words, 5), duration_s, (float(ego_s.min()), float(ego_s.max())))
+        if character == "residential_loop":
+            agents = [replace(a, index=i) for i, a in enumerate(a for a in agents if a.follow is None)]
     az = rng.uniform(0, 2 * np.pi)
     el = np.radians(rng.uniform(35, 60))
     sun = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])

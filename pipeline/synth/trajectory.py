@@ -196,3 +196,77 @@ def path_through(xy: np.ndarray, back_m: float, ahead_m: float, smooth_m: float 
         track_s[i] = s[j]
         guess = s[j]
     return path, track_s
+
+
+def highway_path(rng: np.random.Generator, length_m: float, straight_m=(250.0, 700.0),
+                 bend_radius_m=(1500.0, 4000.0), bend_deg=(2.0, 6.0), ramp_m: float = 40.0) -> RoadPath:
+    """A highway of ``length_m``: long straights joined by gentle bends (radius ``bend_radius_m``, turning
+    ``bend_deg`` each, left or right at random), so that the heading changes by a few degrees over a kilometre
+    and a car at highway speed never slows for a bend (a 1500 m radius allows 55 m/s at 2 m/s^2)."""
+    n = int(np.ceil(length_m / PATH_STEP_M)) + 1
+    kappa = np.zeros(n)
+    i = int(rng.uniform(*straight_m) / PATH_STEP_M)
+    ramp = int(ramp_m / PATH_STEP_M)
+    sign = 1.0 if rng.random() < 0.5 else -1.0
+    while i < n:
+        r = rng.uniform(*bend_radius_m)
+        arc = max(int(np.radians(rng.uniform(*bend_deg)) * r / PATH_STEP_M) - ramp, 1)
+        prof = sign * np.concatenate([np.linspace(0, 1, ramp), np.ones(arc), np.linspace(1, 0, ramp)]) / r
+        seg = kappa[i: i + len(prof)]
+        seg[:] = prof[: len(seg)]
+        sign = -sign  # alternate: the road keeps its general direction
+        i += len(prof) + int(rng.uniform(*straight_m) / PATH_STEP_M)
+    return path_from_curvature(kappa)
+
+
+def loop_shape(rng: np.random.Generator, long_m=(30.0, 38.0), short_m=(14.0, 20.0), radius_m=(9.0, 11.0)
+               ) -> tuple[float, float, float, float]:
+    """A block's lap drawn at random: straights ``long_m`` and ``short_m`` [m], corner radius [m], and the turning
+    sense (+1 left, -1 right): :func:`loop_path`'s arguments."""
+    a, b = rng.uniform(*long_m), rng.uniform(*short_m)
+    r = rng.uniform(*radius_m)
+    return a, b, r, (1.0 if rng.random() < 0.5 else -1.0)
+
+
+def loop_path(long_m: float, short_m: float, radius_m: float, sign: float, ramp_m: float = 4.0) -> RoadPath:
+    """One lap round a block: four equal corners of ``radius_m`` turning 90 degrees each (left for ``sign`` +1)
+    between straights of ``long_m`` and ``short_m``, starting half-way along a long side; the last sample meets
+    the first (the lap closes to rounding error: the corners are identical and each turns exactly 90 degrees)."""
+    ramp = int(ramp_m / PATH_STEP_M)
+    arc = max(int(np.pi / 2 * radius_m / PATH_STEP_M) - ramp, 1)
+    corner = np.concatenate([np.linspace(0, 1, ramp), np.ones(arc), np.linspace(1, 0, ramp)])
+    corner *= (np.pi / 2) / (np.sum((corner[1:] + corner[:-1]) / 2) * PATH_STEP_M)  # exactly 90 degrees
+    n_half = max(int(long_m / 2 / PATH_STEP_M), 1)
+    half, side_a, side_b = np.zeros(n_half), np.zeros(2 * n_half), np.zeros(max(int(short_m / PATH_STEP_M), 1))
+    # every block stands for as many steps as it has samples; one sample more ends the lap on its start
+    kappa = np.concatenate([half, corner, side_b, corner, side_a, corner, side_b, corner, half, [0.0]])
+    return path_from_curvature(sign * kappa)
+
+
+def travel_time(path: RoadPath, speeds: np.ndarray, s_start: float, s_stop: float) -> float:
+    """Time [s] to drive from ``s_start`` to ``s_stop`` at ``speeds`` (N,) [m/s] (trapezoidal in 1 / v)."""
+    ds = np.diff(path.s)
+    v = np.maximum((speeds[1:] + speeds[:-1]) / 2, 0.1)
+    t = np.concatenate([[0.0], np.cumsum(ds / v)])
+    return float(np.diff(np.interp([s_start, s_stop], path.s, t))[0])
+
+
+def sized_loop(shape: tuple[float, float, float, float], n_frames: int, cruise_mps: float, lateral_accel: float,
+               s_start: float, end_gap_m: float) -> tuple[RoadPath, np.ndarray]:
+    """The lap of ``shape`` (:func:`loop_shape`) with its straights scaled so that ``n_frames`` at 10 Hz take the
+    ego from ``s_start`` to ``end_gap_m`` before the lap's end (bisection on the scale); the path and the ego's
+    arc lengths (n_frames,)."""
+    a, b, r, sign = shape
+    need = (n_frames - 1) * FRAME_DT_S
+
+    def lap(k: float) -> tuple[RoadPath, np.ndarray]:
+        p = loop_path(a * k, b * k, r, sign)
+        return p, speed_profile(p, cruise_mps, lateral_accel)
+
+    lo, hi = 0.02, 50.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        p, v = lap(mid)
+        lo, hi = (mid, hi) if travel_time(p, v, s_start, p.length - end_gap_m) < need else (lo, mid)
+    p, v = lap(hi)
+    return p, drive_along(p, v, s_start, n_frames)

@@ -42,12 +42,22 @@ from pipeline.kitti import files as kfiles
 from pipeline.stages import FRAME_RECORDS, STAGE_IDENTITY, FrameStage, read_json
 from pipeline.stages import MANIFEST as STAGE_MANIFEST
 from pipeline.synth.detections import GtObject, simulate_detections
-from pipeline.synth.presets import DEFAULT_SENSORS, SensorConfig, SynthPreset, drive_name, get_preset, load_sensors
+from pipeline.synth.presets import (
+    DEFAULT_SENSORS,
+    OnDemandSequence,
+    SensorConfig,
+    SynthPreset,
+    drive_name,
+    get_preset,
+    load_sensors,
+    on_demand_sequences,
+)
 from pipeline.synth.render import (
     FrameRenderer,
     drive_setup,
     frame_rng,
     load_trajectory,
+    on_demand_setup,
     penetration_share,
     render_drive_frames,
     sequence_setup,
@@ -106,29 +116,60 @@ class Job:
 
 
 PARTS = {"object": "drive", "odometry": "sequence"}
-"""The parts of a tree and the kind of work unit that renders each."""
+"""The parts of a tree rendered by default and the kind of work unit that renders each. A preset's on-demand
+sequences (:func:`pipeline.synth.presets.on_demand_sequences`) are parts ``seqNN`` of their own, rendered only
+when asked for (``parts=("seq02",)``), so that the default render and its bytes never change."""
 PART_DIRS = {"object": ("object", "depth_completion"), "odometry": ("odometry",)}
-"""The top-level folders each part writes."""
+"""The top-level folders each default part writes (:func:`part_paths`: the paths a part owns)."""
 
 
-def check_parts(parts) -> tuple[str, ...]:
-    """``parts`` as a tuple in :data:`PARTS` order (None: all); DataError naming an unknown part."""
+def _on_demand_parts(preset: Optional[SynthPreset]) -> dict[str, OnDemandSequence]:
+    return {spec.part: spec for spec in (on_demand_sequences(preset) if preset is not None else {}).values()}
+
+
+def all_parts(preset: Optional[SynthPreset] = None) -> tuple[str, ...]:
+    """Every part a tree of ``preset`` can hold: :data:`PARTS`, then its on-demand sequences in number order."""
+    return (*PARTS, *_on_demand_parts(preset))
+
+
+def check_parts(parts, preset: Optional[SynthPreset] = None) -> tuple[str, ...]:
+    """``parts`` as a tuple in :func:`all_parts` order (None: the default parts, :data:`PARTS`); DataError naming
+    an unknown part (the on-demand ``seqNN`` of ``preset`` are known)."""
     if parts is None:
         return tuple(PARTS)
     if isinstance(parts, str):
         parts = [p for p in parts.split(",") if p]
-    unknown = [p for p in parts if p not in PARTS]
+    known = all_parts(preset)
+    unknown = [p for p in parts if p not in known]
     if unknown or not parts:
         raise DataError(f"unknown synthetic-world part {unknown[0] if unknown else '(none given)'!r}: "
-                        f"choose from {', '.join(PARTS)}")
-    return tuple(p for p in PARTS if p in parts)
+                        f"choose from {', '.join(known)}")
+    return tuple(p for p in known if p in parts)
 
 
-def manifest_parts(man: Optional[dict]) -> tuple[str, ...]:
-    """The parts a finished tree's manifest says it holds (trees from before parts hold all of them)."""
+def _spec_json(spec: OnDemandSequence) -> dict:
+    return json.loads(json.dumps(asdict(spec)))
+
+
+def manifest_parts(man: Optional[dict], preset: Optional[SynthPreset] = None) -> tuple[str, ...]:
+    """The parts a finished tree's manifest says it holds (trees from before parts hold the default ones); an
+    on-demand part counts only while the manifest's record of it (``on_demand``) is ``preset``'s sequence."""
     if man is None or man.get("status") != "complete":
         return ()
-    return tuple(man.get("parts", list(PARTS)))
+    specs = _on_demand_parts(preset)
+    done = man.get("on_demand", {})
+    return tuple(p for p in man.get("parts", list(PARTS))
+                 if p in PARTS or (p in specs and done.get(p) == _spec_json(specs[p])))
+
+
+def part_paths(preset: SynthPreset, part: str) -> list[str]:
+    """The paths (relative to the tree's root) that ``part`` writes and owns: a part rendered later is moved into
+    a finished tree path by path, so that it replaces only its own files."""
+    if part == "object":
+        return list(PART_DIRS["object"])
+    specs = _on_demand_parts(preset)
+    seqs = [specs[part].seq] if part in specs else [f"{q:02d}" for q in range(preset.odometry_sequences)]
+    return [f"odometry/sequences/{q}" for q in seqs] + [f"odometry/poses/{q}.txt" for q in seqs]
 
 
 TAIL_PIECES = 5
@@ -141,19 +182,38 @@ def _chunks(start: int, stop: int, size: int) -> list[tuple[int, int]]:
 
 
 def plan_jobs(preset: SynthPreset, parts: Optional[tuple[str, ...]] = None) -> list[Job]:
-    """Work units of ``parts`` (default all): one per drive, sequences in chunks of ``chunk_frames`` (the last
-    one cut into :data:`TAIL_PIECES`); the longest first."""
+    """Work units of ``parts`` (default :data:`PARTS`): one per drive, sequences in chunks of ``chunk_frames``
+    (the last one cut into :data:`TAIL_PIECES`); the longest first."""
     c = preset.chunk_frames
     jobs = []
-    for q in range(preset.odometry_sequences):
-        n = preset.sequence_frames(q)
+    want = check_parts(parts, preset)
+    seqs = list(range(preset.odometry_sequences)) if "odometry" in want else []
+    seqs += [spec.number for part, spec in _on_demand_parts(preset).items() if part in want]
+    for q in seqs:
+        n = _sequence_frames(preset, q)
         tail = max(n - c, 0)
         jobs += [Job("sequence", q, a, b) for a, b in _chunks(0, tail, c)]
         jobs += [Job("sequence", q, a, b, (tail, n)) for a, b in _chunks(tail, n, -(-(n - tail) // TAIL_PIECES))]
     w = preset.gt_window
-    jobs += [Job("drive", d, w, w + preset.frames_per_drive) for d in range(preset.train_drives + preset.val_drives)]
-    kinds = {PARTS[p] for p in check_parts(parts)}
-    return sorted((j for j in jobs if j.kind in kinds), key=lambda j: -j.frames * (1.5 if j.kind == "drive" else 1.0))
+    if "object" in want:
+        jobs += [Job("drive", d, w, w + preset.frames_per_drive)
+                 for d in range(preset.train_drives + preset.val_drives)]
+    return sorted(jobs, key=lambda j: -j.frames * (1.5 if j.kind == "drive" else 1.0))
+
+
+def _sequence_frames(preset: SynthPreset, q: int) -> int:
+    """Frames of sequence ``q`` (default or on-demand)."""
+    spec = on_demand_sequences(preset).get(f"{q:02d}")
+    return preset.sequence_frames(q) if spec is None else spec.frames
+
+
+def _sequence_setup(req: Request, q: int):
+    """The :class:`pipeline.synth.render.Setup` of sequence ``q`` of the request (default or on-demand)."""
+    spec = on_demand_sequences(req.preset).get(f"{q:02d}")
+    if spec is not None:
+        return on_demand_setup(req.seed, spec, req.sensors.camera_height_m)
+    return sequence_setup(req.seed, q, req.preset.sequence_frames(q), req.sensors.camera_height_m,
+                          req.trajectory if q == 0 else None)
 
 
 def object_id(preset: SynthPreset, drive: int, frame: int) -> str:
@@ -225,9 +285,7 @@ def _run_drive(req: Request, job: Job, root: Path, rig: Rig, nthreads: int) -> l
 
 
 def _run_sequence(req: Request, job: Job, root: Path, rig: Rig, nthreads: int) -> list[dict]:
-    preset = req.preset
-    traj = req.trajectory if job.index == 0 else None
-    setup = sequence_setup(req.seed, job.index, preset.sequence_frames(job.index), req.sensors.camera_height_m, traj)
+    setup = _sequence_setup(req, job.index)
     bank = texture_bank(req.seed)
     frames = np.arange(job.start, job.stop)
     renderer = FrameRenderer(setup, rig, bank, job.cull_frames, nthreads)
@@ -324,18 +382,33 @@ def _finish(req: Request, root: Path, records: list[dict], rig: Rig, parts: tupl
 
             val = [r for r in obj_recs if r["split"] == "val"] or obj_recs
             write_figure(root, val[0]["oid"], val[0]["drive"], val[0]["frame"], val[0]["split"])
+    on_demand = _on_demand_parts(preset)
+    seqs = list(range(preset.odometry_sequences)) if "odometry" in parts else []
+    seqs += [spec.number for part, spec in on_demand.items() if part in parts]
+    for q in seqs:
+        setup = _sequence_setup(req, q)
+        seq = root / "odometry" / "sequences" / f"{q:02d}"
+        kcalib.write_odometry_calib(seq / "calib.txt", rig.calib)
+        kfiles.write_times(seq / "times.txt", setup.times)
+        kfiles.write_poses(root / "odometry" / "poses" / f"{q:02d}.txt", relative_poses(setup.poses))
     if "odometry" in parts:
-        seq_recs = [r for r in records if "seq" in r]
-        for q in range(preset.odometry_sequences):
-            setup = sequence_setup(req.seed, q, preset.sequence_frames(q), req.sensors.camera_height_m,
-                                   req.trajectory if q == 0 else None)
-            seq = root / "odometry" / "sequences" / f"{q:02d}"
-            kcalib.write_odometry_calib(seq / "calib.txt", rig.calib)
-            kfiles.write_times(seq / "times.txt", setup.times)
-            kfiles.write_poses(root / "odometry" / "poses" / f"{q:02d}.txt", relative_poses(setup.poses))
+        seq_recs = [r for r in records if "seq" in r and r["seq"] < preset.odometry_sequences]
         counts.update(odometry_sequences=preset.odometry_sequences, odometry_frames=len(seq_recs))
         stats["odometry_points"] = _summary([r["points"] for r in seq_recs])
+    for part, spec in on_demand.items():
+        if part in parts:
+            recs = [r for r in records if r.get("seq") == spec.number]
+            counts[f"{part}_frames"] = len(recs)
+            stats[f"{part}_points"] = _summary([r["points"] for r in recs])
     return {"counts": counts, "stats": stats}
+
+
+ON_DEMAND_WORDS = {
+    "highway": "a highway (open sky, long straight stretches at about 25 m/s, guard rails, sparse poles, grass "
+               "verges and distant hills and trees instead of facades)",
+    "residential_loop": "a residential loop (low houses with pitched roofs, trees, parked cars; one lap round a "
+                        "block, ending a few metres before its start)",
+}
 
 
 def _readme(req: Request, counts: dict, stats: dict) -> str:
@@ -358,6 +431,11 @@ def _readme(req: Request, counts: dict, stats: dict) -> str:
 """
     else:
         odo = f"- `odometry/`: {later.format('odometry')}.\n"
+    for part, spec in _on_demand_parts(req.preset).items():
+        if f"{part}_frames" in counts:
+            role = f"; it plays the role of KITTI's {spec.kitti_counterpart}" if spec.kitti_counterpart else ""
+            odo += (f"- `odometry/sequences/{spec.seq}` (rendered on demand): {ON_DEMAND_WORDS[spec.character]}, "
+                    f"{counts[f'{part}_frames']} frames, 10 Hz{role}.\n")
     if stats.get("points"):
         odo += f"""
 Measured on this tree: points per scan {stats['points'].get('mean', 0):.0f}, sparse density
@@ -383,7 +461,7 @@ def render_world(out: Path, preset: str | SynthPreset = "default", seed: int = 0
     t0 = time.perf_counter()
     out = Path(out)
     pre = get_preset(preset) if isinstance(preset, str) else preset
-    want = check_parts(parts)
+    want = check_parts(parts, pre)
     if workers < 1:
         raise DataError(f"--workers must be >= 1, got {workers}")
     if trajectory is not None and "odometry" in want:
@@ -395,7 +473,7 @@ def render_world(out: Path, preset: str | SynthPreset = "default", seed: int = 0
                   sensors or load_sensors())
     ident = req.identity()
     man = _read_manifest(out)
-    have = manifest_parts(man) if man is not None and man.get("identity") == ident and not force else ()
+    have = manifest_parts(man, pre) if man is not None and man.get("identity") == ident and not force else ()
     missing = tuple(p for p in want if p not in have)
     if not missing:
         return SynthResult(out, man["counts"], man["stats"], time.perf_counter() - t0, reused=True)
@@ -405,7 +483,10 @@ def render_world(out: Path, preset: str | SynthPreset = "default", seed: int = 0
     partial = out.with_name(out.name + ".partial")
     # the units are one per-frame stage over the partial tree: another request clears it, a killed render resumes
     task = UnitTask(req, str(partial))
-    stage = FrameStage("synth-units", partial, settings=ident, code=f"{__version__}+synth{SYNTH_VERSION}")
+    specs = _on_demand_parts(pre)
+    asked = {p: _spec_json(specs[p]) for p in missing if p in specs}
+    stage = FrameStage("synth-units", partial, settings={**ident, "on_demand": asked} if asked else ident,
+                       code=f"{__version__}+synth{SYNTH_VERSION}")
     jobs = plan_jobs(pre, missing)
     res = stage.run(task, jobs, key=task.key, inputs=task.inputs, workers=workers, desc="synth", progress=progress,
                     size=lambda j: j.frames)
@@ -414,19 +495,24 @@ def render_world(out: Path, preset: str | SynthPreset = "default", seed: int = 0
     summary = _finish(req, partial, records, rig, missing)
     if have:  # earlier parts' counts and statistics, then this part's
         summary = {k: {**man[k], **summary[k]} for k in ("counts", "stats")}
-    held = [p for p in PARTS if p in have or p in missing]
+    held = [p for p in all_parts(pre) if p in have or p in missing]
+    held_specs = {p: _spec_json(specs[p]) for p in held if p in specs}
     write_text_atomic(partial / "SYNTHETIC.md", _readme(req, summary["counts"], summary["stats"]))
     shutil.rmtree(partial / FRAME_RECORDS)
     for name in (STAGE_IDENTITY, STAGE_MANIFEST):
         (partial / name).unlink()
-    manifest = json.dumps({"status": "complete", "identity": ident, "parts": held, **summary}, indent=2,
+    extra = {"on_demand": held_specs} if held_specs else {}  # absent for the default parts: their bytes stay
+    manifest = json.dumps({"status": "complete", "identity": ident, "parts": held, **summary, **extra}, indent=2,
                           sort_keys=True) + "\n"
-    if have:  # move the new part's folders into the finished tree, then list the part in its manifest
+    if have:  # move the new part's paths into the finished tree, then list the part in its manifest
         for part in missing:
-            for sub in PART_DIRS[part]:
-                if (out / sub).exists():  # left by a run killed between this move and the manifest
+            for sub in part_paths(pre, part):
+                if (out / sub).is_dir():  # left by a run killed between this move and the manifest, or stale
                     shutil.rmtree(out / sub)
+                elif (out / sub).exists():
+                    (out / sub).unlink()
                 if (partial / sub).exists():
+                    (out / sub).parent.mkdir(parents=True, exist_ok=True)
                     os.replace(partial / sub, out / sub)
         if "object" in missing and (partial / "figure.png").exists():
             os.replace(partial / "figure.png", out / "figure.png")

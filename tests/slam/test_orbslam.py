@@ -206,8 +206,11 @@ def test_run_many_writes_anchored_trajectories(tmp_path, planar_root, planar_seq
     calib = read_odometry_calib(planar_seq / "calib.txt")
     gt = read_poses(planar_root / "poses" / "00.txt").poses
     frames = sequence_frames(planar_seq, Mode.RGBD, frames=range(3, 8))
+    # Paced at the sequence's rate, as `run slam` feeds frames: fed unpaced on a busy machine, ORB-SLAM may shut
+    # down before local mapping has caught up and lose frames (seen with both cores saturated).
     runs = run_many("rgbd", frames, settings_path, small_vocab, tmp_path / "rgbd", 2, calib=calib,
-                    anchor_poses=gt, width=W, height=H, timeout_s=120)
+                    anchor_poses=gt, width=W, height=H, timeout_s=120, pace=True,
+                    seq_times_s=read_times(planar_seq / "times.txt"))
     assert failure_count(runs) == 0
     times = read_times(planar_seq / "times.txt")
     for k in range(2):

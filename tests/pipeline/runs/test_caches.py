@@ -53,8 +53,9 @@ def _one_thread(one_torch_thread):
 
 
 def _without_fps(summary: dict) -> dict:
+    """The summary less what is measured, not cached: frame rates and the speed block (timings)."""
     methods = {m: {k: v for k, v in vals.items() if k != "fps"} for m, vals in summary["methods"].items()}
-    return {**{k: v for k, v in summary.items() if k not in ("methods", "data")}, "methods": methods}
+    return {**{k: v for k, v in summary.items() if k not in ("methods", "data", "speed")}, "methods": methods}
 
 
 def test_tree_a_then_tree_b_into_one_out_equals_a_fresh_run_on_b(depth_tree, zero_residual, tmp_path):
@@ -150,6 +151,29 @@ def _kill_midway(site: Path, target: str, argv: list[str], records: Path, at_lea
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
         proc.stderr.close()
+        _wait_for_group_gone(proc.pid)
+
+
+def _wait_for_group_gone(pgid: int, timeout: float = 60.0) -> None:
+    """Wait until no process of group ``pgid`` is left (the killed run's worker processes too): on a busy machine a
+    SIGKILLed worker can still be running for a moment, and a resume that starts then rightly keeps the temporary
+    file of a writer it sees alive."""
+    def alive() -> list[int]:  # members of the group that are not zombies (an orphan zombie may never be reaped)
+        pids = []
+        for stat in Path("/proc").glob("[0-9]*/stat"):
+            try:
+                fields = stat.read_text().rsplit(")", 1)[-1].split()
+            except OSError:
+                continue
+            if int(fields[2]) == pgid and fields[0] not in ("Z", "X"):
+                pids.append(int(stat.parent.name))
+        return pids
+
+    t0 = time.monotonic()
+    while alive():
+        if time.monotonic() - t0 > timeout:
+            raise AssertionError(f"processes {alive()} of the killed run still alive after {timeout:.0f} s")
+        time.sleep(0.02)
 
 
 def _assert_cut_off(stage_dir: Path, total: int) -> None:

@@ -322,3 +322,43 @@ def test_the_cached_vocabulary_follows_the_images(tmp_path, monkeypatch):
     vocabulary_for(cfg, src, tmp_path, "00", tmp_path / "cache")
     assert keys[0] == keys[1] != keys[2]
     assert "sequences=01" in keys[0]  # built from the other sequences than the one tracked
+
+
+# ----------------------------------------------------------------------------------------- several sequences
+def _two_sequences(world: dict, root: Path) -> Path:
+    """The world's 00 twice, as 00 and 01 (links), each with its poses."""
+    (root / "poses").mkdir(parents=True)
+    (root / "sequences").mkdir()
+    for s in ("00", "01"):
+        os.symlink(world["seq"], root / "sequences" / s)
+        os.symlink(world["root"] / "poses" / "00.txt", root / "poses" / f"{s}.txt")
+    (root / "SYNTHETIC.md").write_text("two copies of the textured-wall test world\n")
+    return root
+
+
+def test_seq_all_runs_each_sequence_and_writes_the_summary_across(world, tmp_path, capsys):
+    data = _two_sequences(world, tmp_path / "two")
+    out = tmp_path / "res"
+    args = slam_args(world, out, "--modes", "stereo", "--runs", "1")
+    args[args.index("--data") + 1] = str(data)
+    args[args.index("--seq") + 1] = "all"
+    assert main(args) == 0
+    per_seq = {s: json.loads((out / "slam" / s / "summary.json").read_text()) for s in ("00", "01")}
+    for s, summary in per_seq.items():  # each sequence's summary as a single --seq writes it
+        assert set(summary) == {"seq", "data", "modes"} and summary["seq"] == s
+        assert set(summary["modes"]["stereo"]) == ENTRY_KEYS
+    cross = json.loads((out / "slam" / "sequences.json").read_text())
+    assert list(cross["sequences"]) == ["00", "01"] and cross["synthetic"]
+    for s in ("00", "01"):
+        entry = cross["sequences"][s]
+        assert entry["frames"] == N and entry["modes"]["stereo"] == per_seq[s]["modes"]["stereo"]
+    assert cross["sequences"]["01"]["character"] == "highway"  # no synth manifest: KITTI's numbering
+    md = (out / "slam" / "sequences.md").read_text()
+    assert "| 00 |" in md and "| 01 | highway | Stereo |" in md and "## The highway" in md
+    assert (out / "slam" / "figures" / "sequences_t_rel.png").is_file()
+    assert "across sequences:" in capsys.readouterr().out
+    # a sequence the tree does not hold: one line naming it, exit 2
+    args[args.index("--seq") + 1] = "00,02"
+    assert main(args) == 2
+    line = one_error_line(capsys)
+    assert "unknown sequence '02'" in line and "00, 01" in line
