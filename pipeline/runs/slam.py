@@ -177,6 +177,15 @@ def sequences_with_poses(root: Path) -> list[str]:
     return [q for q in OdometryLayout(root).sequences() if (Path(root) / "poses" / f"{q}.txt").is_file()]
 
 
+def _synth_on_demand(odometry_root: Path) -> dict[str, dict]:
+    """``{seq: recorded spec}`` of the on-demand sequences a synthetic tree holds (none for other trees)."""
+    man_path = Path(odometry_root).parent / "synth_manifest.json"
+    if not man_path.is_file():
+        return {}
+    man = json.loads(man_path.read_text())
+    return {f"{int(v['number']):02d}": v for v in man.get("on_demand", {}).values()}
+
+
 def sequence_roles(odometry_root: Path, seqs: Sequence[str]) -> dict[str, tuple[Optional[str], Optional[str]]]:
     """``{seq: (character, KITTI sequence whose paper figures stand beside it)}``.
 
@@ -185,10 +194,8 @@ def sequence_roles(odometry_root: Path, seqs: Sequence[str]) -> dict[str, tuple[
     other default sequences are urban without a counterpart. On real KITTI data each sequence is itself, 01 the
     highway.
     """
-    man_path = Path(odometry_root).parent / "synth_manifest.json"
-    if man_path.is_file():
-        man = json.loads(man_path.read_text())
-        on_demand = {f"{int(v['number']):02d}": v for v in man.get("on_demand", {}).values()}
+    if (Path(odometry_root).parent / "synth_manifest.json").is_file():
+        on_demand = _synth_on_demand(odometry_root)
         out = {}
         for q in seqs:
             if q in on_demand:
@@ -410,7 +417,11 @@ def vocabulary_for(cfg: SlamConfig, src: DataSource, root: Path, seq: str, cache
         log.info("vocabulary: %s", user)
         return user
     layout = OdometryLayout(root)
-    others = [s for s in layout.sequences() if s != seq and (root / "sequences" / s / "image_2").is_dir()]
+    # a synthetic tree's on-demand sequences (02, 03) never join the vocabulary: rendering them must not change
+    # the vocabulary, and so the runs, of 00
+    skip = set(_synth_on_demand(root))
+    others = [s for s in layout.sequences() if s != seq and s not in skip
+              and (root / "sequences" / s / "image_2").is_dir()]
     train = others or [seq]
     files = sorted(p for s in train for p in (root / "sequences" / s / "image_2").glob("*.png"))
     if not files:

@@ -105,3 +105,28 @@ def test_the_highway_sentence_follows_the_numbers():
     assert "failed on every run (2)" in text and "45.70 %" in text
     none = summarise_sequences([_records((1.0, 1.0))[0]], "KITTI", False)
     assert "No highway sequence" in none.observation and none.highway == ()
+
+
+def test_on_demand_sequences_never_join_the_vocabulary(tmp_path, monkeypatch):
+    """Rendering 02 / 03 into the embedded tree must not change the vocabulary (and so the runs) of 00."""
+    import cv2
+    import numpy as np
+
+    import slam.vocabulary as V
+    from pipeline.config.slam import SlamConfig
+    from pipeline.runs.common import DataSource
+    from pipeline.runs.slam import vocabulary_for
+
+    keys = []
+    monkeypatch.setattr(V, "default_vocabulary", lambda cache_dir, images, key, **kw: keys.append(key) or key)
+    monkeypatch.delenv("PYORBSLAM3_VOCAB", raising=False)
+    odo = tmp_path / "odometry"
+    for s in ("00", "01", "02"):
+        (odo / "sequences" / s / "image_2").mkdir(parents=True)
+        cv2.imwrite(str(odo / "sequences" / s / "image_2" / "000000.png"), np.zeros((8, 8, 3), np.uint8))
+    (tmp_path / "synth_manifest.json").write_text(json.dumps(
+        {"on_demand": {"seq02": {"number": 2, "character": "highway", "kitti_counterpart": "01"}}}))
+    src = DataSource(odo, "synthetic world")
+    vocabulary_for(SlamConfig(), src, odo, "00", tmp_path / "cache")
+    vocabulary_for(SlamConfig(), src, odo, "02", tmp_path / "cache")
+    assert "sequences=01|" in keys[0] and "sequences=00,01|" in keys[1]
