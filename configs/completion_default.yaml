@@ -1,9 +1,11 @@
-# The embedded default's completion model, sized for 2 CPU cores (about 2.8 h there): a DCU at width 0.25
+# The embedded default's completion model, sized for 2 CPU cores (about 1 h there alone): a DCU at width 0.25
 # (3.0 M parameters) on 256x128 crops below the top 100 rows, two crops per frame and epoch, batch 4, Adam 1e-3
-# for 14 epochs, then halved every 4, 30 epochs. The last train drive (50 frames) is held out: the learning
-# curve (RMSE / MAE on 8 of its frames after every epoch) is measured there, never on val. Everything else as
-# the paper. Why these values: pipeline/weights/README.md. The shipped pipeline/weights/completion_default.pt
-# was produced with:
+# for 14 epochs, then halved every 4, 30 epochs. The depth loss is the paper's L2 plus an L1 term of weight 1 m
+# (depth_l1_weight_m): with L2 alone the unit was worse than the pseudo depth near the car (MAE within 10 m 169 vs
+# 61 mm), where L2 gives small errors almost no weight. The last train drive (50 frames) is held out: the learning
+# curve (RMSE / MAE on 8 of its frames after every epoch) is measured there, never on val. Everything else as the
+# paper. Why these values: pipeline/weights/README.md. The shipped pipeline/weights/completion_default.pt was
+# produced with:
 #   OMP_NUM_THREADS=2 pipeline train completion --config configs/completion_default.yaml
 name: completion_default
 data:
@@ -18,6 +20,7 @@ completion:
   residual: true
   rectify_threshold_m: 1.0
   loss_lambda: 1.0
+  depth_l1_weight_m: 1.0
   crop_h: 128
   crop_w: 256
   top_crop: 100
