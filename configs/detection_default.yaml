@@ -4,13 +4,16 @@
 # class-balanced epochs (a class of n frustums drawn with weight n^-0.5), Adam 1e-3 halved every 4 epochs; the
 # last train drive (frames 250-299) is held out, and training stops when its box error (1 - the class-balanced
 # share of held-out boxes at the KITTI 3D IoU) has not improved by 1 % for 4 epochs (read as a 3-epoch mean;
-# at least 8, at most 30 epochs), keeping the best epoch. Three training seeds per input: the report
+# at least 16, at most 30 epochs), keeping the best epoch. Three training seeds per input: the report
 # gives mean +- std over them and paired-bootstrap intervals of the differences. These are also the defaults of
 # the detection section. Depth inputs take the paper's points: the scan's points first, filled up to N with
 # points of the depth map (dense_policy sparse_fill). The shipped weights
 # pipeline/weights/detection/<input>/seed<k>.pt were produced with (see pipeline/weights/README.md):
 #   OMP_NUM_THREADS=1 pipeline train detection --config configs/detection_default.yaml --input <input> --seed <k>
 # and `make run` evaluates them with: pipeline run detection --split val
+# Why at least 16: with at least 8, seed 2 of the sparse detector stopped at epoch 8 with its best at epoch 1
+# (held-out box error 0.65) while seeds 0 and 1 found their best at epochs 13 and 12, after the lr had halved
+# twice; judged on the held-out curves only.
 name: detection_default
 data:
   synth_preset: default
@@ -32,7 +35,7 @@ detection:
   holdout_frames: 50
   patience: 4
   min_delta: 0.01
-  min_epochs: 8
+  min_epochs: 16
   smooth_epochs: 3
   stop_on: box_error
   seeds: [0, 1, 2]

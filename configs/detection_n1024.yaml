@@ -25,7 +25,7 @@ detection:
   holdout_frames: 50
   patience: 4
   min_delta: 0.01
-  min_epochs: 8
+  min_epochs: 16
   smooth_epochs: 3
   stop_on: box_error
   seeds: [0, 1, 2]

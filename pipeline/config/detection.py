@@ -57,7 +57,7 @@ class DetectionConfig:
     holdout_frames: int = field(default=50, metadata={"min": 0})
     patience: int = field(default=4, metadata={"min": 0})
     min_delta: float = field(default=0.01, metadata={"min": 0, "max": 0.5})
-    min_epochs: int = field(default=8, metadata={"min": 1})
+    min_epochs: int = field(default=16, metadata={"min": 1})
     # the stopping rule reads the held-out curve as a trailing mean over this many epochs
     smooth_epochs: int = field(default=3, metadata={"min": 1})
     # the held-out measure the rule reads: box_error (1 - share of boxes at the KITTI IoU) or loss
