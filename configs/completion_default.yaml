@@ -11,6 +11,9 @@ name: completion_default
 data:
   synth_preset: default
   synth_seed: 0
+  # seeds of preset-trainworld renders whose train frames join the training (README, "Training that converges");
+  # empty: the shipped weights were trained without them
+  extra_train_worlds: []
 run:
   seed: 0
 completion:

@@ -18,6 +18,9 @@ name: detection_default
 data:
   synth_preset: default
   synth_seed: 0
+  # seeds of preset-trainworld renders whose train frames join the training (README, "Training that converges");
+  # empty: the shipped weights were trained without them
+  extra_train_worlds: []
 detection:
   inputs: [sparse, dense, dense_pp]
   dense_policy: sparse_fill

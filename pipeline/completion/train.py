@@ -313,15 +313,35 @@ def _bn_batches(data: CompletionCrops, cfg: CompletionConfig, seed: int, batch: 
                for k in ("rgb", "sparse", "pseudo")}
 
 
+def join_frames(frames: Sequence[Any], extra_frames: Sequence[Any]) -> list:
+    """``frames`` then ``extra_frames`` (frames of further trees, trained on and never held out); DataError when
+    two of them share a name (each tree's names are unique within it: prefix the extra ones by their tree)."""
+    joined = list(frames) + list(extra_frames)
+    names = [f.name for f in joined]
+    if len(set(names)) != len(names):
+        from collections import Counter
+
+        from pipeline.errors import DataError
+
+        dup = next(n for n, c in Counter(names).items() if c > 1)
+        raise DataError(f"training frame name {dup!r} occurs twice: frames of several trees need distinct names")
+    return joined
+
+
 def train_completion(frames: Sequence[Any], cfg: CompletionConfig, out_dir: Path, *, seed: int = 0,
                      data_label: str = "", progress: Optional[Callable[[str], None]] = None,
-                     source: Optional[FrameSource] = None) -> TrainResult:
+                     source: Optional[FrameSource] = None, extra_frames: Sequence[Any] = (),
+                     data_worlds: Sequence[dict] = ()) -> TrainResult:
     """Train one unit on ``frames`` with ``cfg``.
 
     ``source`` says what the frames are (default :class:`KittiFrames`: KITTI ``DepthFrame`` s; the indoor study
-    passes :class:`pipeline.completion.indoor_train.IndoorFrames`). Resumes from ``out_dir/last.pt`` only when
-    it was made with the same training settings (module docstring); ``cfg.batch_size`` is the global batch over
-    all ranks.
+    passes :class:`pipeline.completion.indoor_train.IndoorFrames`). ``extra_frames`` (of the same kind, names
+    distinct from ``frames``': :func:`join_frames`) are trained on beside the training frames of ``frames`` and
+    never held out: the held-out frames and ``max_train_frames`` concern ``frames`` alone, and the frame names,
+    hence the training settings, change with them. ``data_worlds`` (``{"preset", "seed"}`` of the synthetic
+    worlds the frames come from) is recorded in the checkpoints' meta as ``train_worlds`` when given. Resumes
+    from ``out_dir/last.pt`` only when it was made with the same training settings (module docstring);
+    ``cfg.batch_size`` is the global batch over all ranks.
     """
     source = KittiFrames() if source is None else source
     out_dir = Path(out_dir)
@@ -332,7 +352,9 @@ def train_completion(frames: Sequence[Any], cfg: CompletionConfig, out_dir: Path
                   rank_batch, rank_batch * env.world_size)
     seed_everything(seed + env.rank)
     frames, held_out = source.split(frames, cfg)
+    frames = join_frames(frames, extra_frames)
     settings = source.settings(cfg, seed, frames)
+    worlds_meta = {"train_worlds": [dict(w) for w in data_worlds]} if data_worlds else {}
     switches = Switches(cfg.rectification, cfg.structural_loss, cfg.residual)
     # channels-last: about 20 % faster steps on CPU (oneDNN) at the default width, and the layout CUDA prefers
     model = build_dcu(cfg.width, switches).to(device, memory_format=torch.channels_last)
@@ -404,7 +426,7 @@ def train_completion(frames: Sequence[Any], cfg: CompletionConfig, out_dir: Path
         seconds = time.perf_counter() - t0
         wall += seconds
         if env.is_main:
-            meta = {**checkpoint_meta(cfg, model, epoch, seed, data_label, settings), **source.meta()}
+            meta = {**checkpoint_meta(cfg, model, epoch, seed, data_label, settings), **source.meta(), **worlds_meta}
             held = source.model_errors(model, meta, held_out, device)
             row = ([epoch, f"{lr:.6g}"] + [f"{m:.6g}" for m in means]
                    + [f"{seconds:.2f}", f"{wall:.1f}"] + [f"{held[k]:.6g}" for k in held])
@@ -420,7 +442,7 @@ def train_completion(frames: Sequence[Any], cfg: CompletionConfig, out_dir: Path
     weights = out_dir / "model.pt"
     if env.is_main:
         save_checkpoint(weights, model, {**checkpoint_meta(cfg, model, cfg.epochs - 1, seed, data_label, settings),
-                                         **source.meta()})
+                                         **source.meta(), **worlds_meta})
     barrier()
     return TrainResult(weights, cfg.epochs, final, count_parameters(unwrap(model)), time.perf_counter() - t_start,
                        training_hash(settings))

@@ -37,7 +37,7 @@ import numpy as np
 from pipeline.config import ExperimentConfig, load_config
 from pipeline.errors import DataError
 from pipeline.fsutil import write_text_atomic
-from pipeline.runs.common import DataSource, add_run_args, resolve_data
+from pipeline.runs.common import DataSource, add_run_args, resolve_data, resolve_training_data
 from pipeline.stages import positive_int
 
 METHODS = ("pseudo", "dense", "dense_pp")
@@ -51,6 +51,8 @@ def register(groups) -> None:
     add_run_args(t, per_frame=False)
     t.add_argument("--seed", type=int, default=None, help="random seed (default: run.seed of the config)")
     t.add_argument("--name", default=None, help="run name (default: the config's name)")
+    t.add_argument("--workers", type=positive_int, default=1,
+                   help="worker processes rendering the embedded worlds it needs first (default 1)")
     t.set_defaults(func=run_train)
 
     r = groups["run"].add_parser("completion", help="predict a split, score it, write tables and figures")
@@ -77,6 +79,23 @@ def data_for(args: argparse.Namespace, cfg: ExperimentConfig) -> DataSource:
                         getattr(args, "workers", 1))
 
 
+def train_data_for(args: argparse.Namespace, cfg: ExperimentConfig) -> DataSource:
+    """The data of a training: :func:`data_for`, with the extra train worlds on the embedded world."""
+    return resolve_training_data(args.data or cfg.data.root, "depth_completion", cfg.data.synth_preset,
+                                 cfg.data.synth_seed, cfg.data.extra_train_worlds, getattr(args, "workers", 1))
+
+
+def world_train_frames(src: DataSource) -> list:
+    """The train frames of ``src``'s extra train worlds, in their order, each named ``<world>/<drive>/<frame>``
+    (``trainworld-seed100/2000_01_01_drive_0001_sync/0000000003``), so that names stay unique across worlds."""
+    from dataclasses import replace
+
+    from pipeline.kitti.layouts import DepthCompletionLayout
+
+    return [replace(f, name=f"{w.name}/{f.name}") for w in src.train_worlds
+            for f in DepthCompletionLayout(w.root).frames("train")]
+
+
 # ----------------------------------------------------------------------------------------- training
 def run_train(args: argparse.Namespace) -> int:
     from pipeline.completion.train import train_completion
@@ -86,20 +105,26 @@ def run_train(args: argparse.Namespace) -> int:
 
     cfg = experiment_config(args)
     seed = cfg.run.seed if args.seed is None else args.seed
-    src = data_for(args, cfg)
-    frames = DepthCompletionLayout(src.root).frames("train")
     name = args.name or cfg.name
     out = args.out / "completion" / "train" / name
     log_path = setup_run_log(out)
+    src = train_data_for(args, cfg)
+    frames = DepthCompletionLayout(src.root).frames("train")
+    extra_frames = world_train_frames(src)
+    print(f"data: {src.train_label}", flush=True)
     # only the settings that shape the weights (and epochs): another device or PP setting reuses the run
-    stage = Stage("train-completion", out, cfg.completion, COMPLETION_STAGE_KEYS, inputs=[src.root / "train"],
-                  extra={"seed": seed})
+    worlds = {"extra_train_worlds": [w.seed for w in src.train_worlds]} if src.train_worlds else {}
+    stage = Stage("train-completion", out, cfg.completion, COMPLETION_STAGE_KEYS,
+                  inputs=[src.root / "train", *(w.root / "train" for w in src.train_worlds)],
+                  extra={"seed": seed, **worlds})
 
     def work(out_dir: Path) -> dict:
-        res = train_completion(frames, cfg.completion, out_dir, seed=seed, data_label=src.label,
-                               progress=lambda m: print(m, flush=True))
+        res = train_completion(frames, cfg.completion, out_dir, seed=seed, data_label=src.train_label,
+                               progress=lambda m: print(m, flush=True), extra_frames=extra_frames,
+                               data_worlds=src.trained_worlds_json())
         return {"weights": str(res.weights), "final_loss": res.final_loss, "parameters": res.parameters,
-                "seconds": res.seconds, "frames": len(frames), "data": src.label, "train_hash": res.train_hash}
+                "seconds": res.seconds, "frames": len(frames) + len(extra_frames), "data": src.train_label,
+                "train_hash": res.train_hash, **worlds}
 
     from pipeline.stages import is_finished
     from pipeline.torchutil import dist_env

@@ -5,6 +5,8 @@ The paper's section VI-B as commands, on a KITTI object tree (default: the embed
 - ``train detection --input sparse|dense|dense_pp|pseudo``: frustums of the ``train`` split's ground-truth 2D
   boxes (jittered, ``detection.augment_per_box`` per box), F-PointNet v1 trained on them; the model is written to
   ``<out>/detection/weights/<input>.pt`` (training state and ``last.pt`` in ``<out>/detection/train/<input>/``).
+  On the embedded world, ``data.extra_train_worlds`` adds the train frames of those ``trainworld`` renders (their
+  depth maps and frustums in ``<out>/detection/trainworlds/<world>/``; the held-out frames stay the tree's own).
 - ``run detection --split val``: for every input, frustums of the split's 2D detections (``--detections``,
   default ``<object>/rgb_detections/rgb_detection_<split>.txt``), the input's detector (``--weights DIR`` holding
   ``<input>.pt``; default the shipped ``pipeline/weights/detection``; ``--train`` trains them first), KITTI result
@@ -37,7 +39,7 @@ import argparse
 import hashlib
 import json
 import logging
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Callable, Mapping, Optional, Sequence
 
@@ -48,7 +50,14 @@ from pipeline.config.detection import DETECTION_INPUTS, DetectionConfig
 from pipeline.errors import DataError
 from pipeline.fsutil import write_text_atomic
 from pipeline.kitti.layouts import ObjectFrame, ObjectLayout
-from pipeline.runs.common import DataSource, add_run_args, resolve_data
+from pipeline.runs.common import (
+    DataSource,
+    World,
+    add_run_args,
+    refuse_seen_worlds,
+    resolve_data,
+    resolve_training_data,
+)
 from pipeline.runs.depth_maps import (
     NETWORK_KINDS,
     DepthItem,
@@ -125,7 +134,12 @@ def experiment_config(args: argparse.Namespace) -> ExperimentConfig:
     return load_config(ExperimentConfig, args.config, args.overrides)
 
 
-def data_for(args: argparse.Namespace, cfg: ExperimentConfig) -> DataSource:
+def data_for(args: argparse.Namespace, cfg: ExperimentConfig, training: bool = False) -> DataSource:
+    """The object tree of ``--data`` (or ``data.root``, or the embedded world); for a ``training`` also the extra
+    train worlds (:func:`pipeline.runs.common.resolve_training_data`)."""
+    if training:
+        return resolve_training_data(args.data or cfg.data.root, "object", cfg.data.synth_preset,
+                                     cfg.data.synth_seed, cfg.data.extra_train_worlds, getattr(args, "workers", 1))
     return resolve_data(args.data or cfg.data.root, "object", cfg.data.synth_preset, cfg.data.synth_seed,
                         getattr(args, "workers", 1))
 
@@ -317,6 +331,42 @@ def split_holdout_frames(frames: Sequence[ObjectFrame], k: int) -> tuple[list[Ob
     return frames[:-k], frames[-k:]
 
 
+WORLD_ID_BASE = 1_000_000
+"""Frustums of an extra train world carry frame ids ``(seed + 1) * WORLD_ID_BASE + id`` (KITTI ids have six
+digits), so that ids stay unique across the worlds of one training set."""
+
+
+def world_frame_ids(frame_ids: np.ndarray, seed: int) -> np.ndarray:
+    """The frame ids of extra train world ``seed``'s frustums in a joined training set (:data:`WORLD_ID_BASE`)."""
+    ids = np.asarray(frame_ids, np.int64)
+    if ids.size and (ids.min() < 0 or ids.max() >= WORLD_ID_BASE):
+        raise DataError(f"frame ids must lie in [0, {WORLD_ID_BASE}) to be joined across worlds")
+    return (int(seed) + 1) * WORLD_ID_BASE + ids
+
+
+def world_frustums(world: World, name: str, cfg: ExperimentConfig, out: Path, *, workers: int = 1,
+                   export_pickle: bool = False):
+    """The training frustums of input ``name`` on the train frames of extra train world ``world`` (all of them:
+    held-out frames and ``max_train_frames`` concern the main tree), with :func:`world_frame_ids`; depth maps and
+    frustums are cached under ``<out>/detection/trainworlds/<world>/`` (its own ids, its own folders)."""
+    dc = cfg.detection
+    frames = ObjectLayout(world.root).frames("train")
+    if not frames:
+        raise DataError("no train frames with a scan and an image", ObjectLayout(world.root).split_file("train"))
+    wout = world_out(out, world)
+    source, _ = input_source(name, dc)
+    if source != "sparse":
+        ensure_depth(frames, (source,), cfg, wout, world.root, workers=workers, desc=f"depth train {world.name}")
+    fs = frustum_stage("train", name, frames, cfg, wout, world.root, n_points=dc.n_points, workers=workers,
+                       export_pickle=export_pickle)
+    return replace(fs, frame_ids=world_frame_ids(fs.frame_ids, world.seed))
+
+
+def world_out(out: Path, world: World) -> Path:
+    """The output root of an extra train world's depth maps and frustums."""
+    return out / "detection" / "trainworlds" / world.name
+
+
 def detector_name(seed: int) -> str:
     """The file stem of training seed ``seed``'s detector: ``seed<k>``."""
     return f"seed{int(seed)}"
@@ -363,6 +413,15 @@ def train_input(name: str, cfg: ExperimentConfig, src: DataSource, out: Path, *,
     held_ids = np.array([int(f.frame_id) for f in held], np.int64)
     is_held = np.isin(fs_all.frame_ids, held_ids)
     fs, holdout = fs_all.select(~is_held), fs_all.select(is_held)
+    if src.train_worlds:  # the extra train worlds' frustums join the training set, never the held-out one
+        from detection.frustum import FrustumSet
+
+        world_sets = [world_frustums(w, name, cfg, out, workers=workers, export_pickle=export_pickle)
+                      for w in src.train_worlds]
+        world_frames = sum(len(ObjectLayout(w.root).frames("train")) for w in src.train_worlds)
+        fs = FrustumSet.concat([fs, *world_sets])
+    else:
+        world_frames = 0
     if len(fs) < 2:
         raise DataError(f"only {len(fs)} training frustums for input {name!r}: too few to train",
                         frustum_dir(out, "train", name, dc.n_points, dc))
@@ -370,13 +429,17 @@ def train_input(name: str, cfg: ExperimentConfig, src: DataSource, out: Path, *,
     stem = detector_name(seed)
     train_dir = out / "detection" / "train" / name / stem
     weights = out / "detection" / "weights" / name / f"{stem}.pt"
-    stage = Stage(f"train-detection-{name}-{stem}", train_dir, dc, TRAIN_KEYS,
-                  inputs=[shard_path(frustum_dir(out, "train", name, dc.n_points, dc), "train", source, policy)],
+    worlds = {"extra_train_worlds": [w.seed for w in src.train_worlds]} if src.train_worlds else {}
+    shards = [shard_path(frustum_dir(o, "train", name, dc.n_points, dc), "train", source, policy)
+              for o in (out, *(world_out(out, w) for w in src.train_worlds))]
+    stage = Stage(f"train-detection-{name}-{stem}", train_dir, dc, TRAIN_KEYS, inputs=shards,
                   extra={"input": name, "source": source, "policy": policy, "weights": str(weights),
-                         "train_seed": seed})
-    extra = {"input": name, "source": source, "policy": policy, "data": src.label, "frustums": len(fs),
-             "holdout_frustums": len(holdout), "frames": len(train_frames), "holdout_frames": len(held),
-             "train_seed": seed}
+                         "train_seed": seed, **worlds})
+    extra = {"input": name, "source": source, "policy": policy, "data": src.train_label, "frustums": len(fs),
+             "holdout_frustums": len(holdout), "frames": len(train_frames) + world_frames, "holdout_frames": len(held),
+             "train_seed": seed, **worlds}
+    if src.world is not None:
+        extra["train_worlds"] = src.trained_worlds_json()
     if source in NETWORK_KINDS:  # which completion model made the training depth maps
         w = completion_weights(cfg.completion)
         extra["completion_weights"] = {"path": str(w), "sha256": hashlib.sha256(w.read_bytes()).hexdigest()}
@@ -391,7 +454,7 @@ def train_input(name: str, cfg: ExperimentConfig, src: DataSource, out: Path, *,
         last = res.history[kept] if res.history else {}
         return {"weights": str(weights), "final_loss": last.get("total"), "holdout_loss": last.get("holdout_loss"),
                 "best_epoch": kept, "epochs": len(res.history), "stop_reason": res.stop_reason,
-                "frustums": len(fs), "frames": len(train_frames), "data": src.label}
+                "frustums": len(fs), "frames": len(train_frames) + world_frames, "data": src.train_label}
 
     m = run_stage(stage, work)
     r = m.get("results", {})
@@ -404,7 +467,8 @@ def train_input(name: str, cfg: ExperimentConfig, src: DataSource, out: Path, *,
         save_checkpoint(weights, model, None, int(meta["epoch"]), tcfg, list(meta.get("history", [])),
                         {**extra, "best_epoch": int(meta["epoch"]), "stop_reason": r.get("stop_reason", "")},
                         data=frustum_digest(fs))
-    return TrainedDetector(name, seed, weights, r.get("final_loss"), len(fs), len(train_frames), r.get("best_epoch"),
+    return TrainedDetector(name, seed, weights, r.get("final_loss"), len(fs), len(train_frames) + world_frames,
+                           r.get("best_epoch"),
                            int(r.get("epochs") or 0), str(r.get("stop_reason") or ""))
 
 
@@ -412,7 +476,7 @@ def run_train(args: argparse.Namespace) -> int:
     from pipeline.stages import setup_run_log
 
     cfg = experiment_config(args)
-    src = data_for(args, cfg)
+    src = data_for(args, cfg, training=True)
     seeds = cfg.detection.seeds if args.seed is None else (args.seed,)
     for seed in seeds:
         log_path = setup_run_log(args.out / "detection" / "train" / args.input / detector_name(seed))
@@ -420,7 +484,7 @@ def run_train(args: argparse.Namespace) -> int:
                           export_pickle=args.export_pickle, progress=lambda m: print(m, flush=True))
         loss = None if res.final_loss is None else round(res.final_loss, 4)
         print(f"input {res.input}, seed {seed}: {res.frustums} training frustums from {res.frames} frames "
-              f"({src.label}); kept epoch {res.best_epoch} of {res.epochs} ({res.stop_reason or 'done'}), "
+              f"({src.train_label}); kept epoch {res.best_epoch} of {res.epochs} ({res.stop_reason or 'done'}), "
               f"loss {loss}")
         print(f"weights: {res.weights} (log {log_path})")
     return 0
@@ -749,6 +813,32 @@ def parse_world_seeds(text: Optional[str]) -> tuple[int, ...]:
 WORLD_PRESET = "valworld"
 
 
+def used_checkpoints(cfg: ExperimentConfig, inputs: Sequence[str], weights_dir: Optional[Path],
+                     train_first: bool, out: Path) -> list[tuple[Path, dict]]:
+    """(path, meta) of the checkpoints a ``run detection`` of ``inputs`` on the embedded world scores with: every
+    detector (with ``train_first`` the ones it is about to train, as a meta naming the worlds of the config they
+    will train on: the embedded world and ``data.extra_train_worlds``) and the completion unit when an input's
+    depth maps need it. Nothing is rendered."""
+    from detection.train import read_checkpoint
+    from pipeline.runs.common import TRAIN_WORLD_PRESET
+    from pipeline.torchutil import load_checkpoint
+
+    dc = cfg.detection
+    found: list[tuple[Path, dict]] = []
+    if train_first:
+        worlds = [World(cfg.data.synth_preset, cfg.data.synth_seed)]
+        worlds += [World(TRAIN_WORLD_PRESET, k) for k in cfg.data.extra_train_worlds]
+        found.append((out / "detection" / "weights", {"train_worlds": [w.to_json() for w in worlds]}))
+    else:
+        wdir = Path(weights_dir) if weights_dir is not None else (
+            Path(dc.weights_dir) if dc.weights_dir else DEFAULT_WEIGHTS_DIR)
+        found += [(p, read_checkpoint(p)["meta"]) for n in inputs for p in detector_files(n, wdir, dc)]
+    if any(input_source(n, dc)[0] in NETWORK_KINDS for n in inputs):
+        w = completion_weights(cfg.completion)
+        found.append((w, load_checkpoint(w)["meta"]))
+    return found
+
+
 def run_worlds(cfg: ExperimentConfig, main: DetectionRunResult, seeds: Sequence[int], out: Path, *, split: str,
                inputs: Sequence[str], weights_dir: Optional[Path], workers: int, train_world: str) -> Path:
     """Score the same detectors on the val splits of worlds rendered apart (preset :data:`WORLD_PRESET`, these
@@ -780,7 +870,9 @@ def run_predict(args: argparse.Namespace) -> int:
     if worlds and (args.data not in (None, "embedded") or cfg.data.root is not None or args.split != "val"):
         raise DataError("--worlds scores the embedded synthetic default's val split on other synthetic worlds: "
                         "use it without --data (and data.root) and with --split val")
-    src = data_for(args, cfg)
+    if worlds:  # before any rendering or other long work: a world some checkpoint trained on is not unseen
+        refuse_seen_worlds(worlds, used_checkpoints(cfg, inputs, args.weights, args.train, args.out))
+    src = data_for(args, cfg, training=args.train)
     setup_run_log(args.out / "detection" / args.split)
     res = run_detection(cfg, src, args.out, split=args.split, inputs=inputs, detections_path=args.detections,
                         weights_dir=args.weights, train_first=args.train, workers=args.workers, shard=args.shard,

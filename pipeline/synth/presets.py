@@ -143,6 +143,12 @@ PRESETS: dict[str, SynthPreset] = {
     # train drive (the layout needs a train split) and no odometry
     "valworld": SynthPreset("valworld", train_drives=1, val_drives=2, frames_per_drive=50, odometry_sequences=0,
                             chunk_frames=25),
+    # a world to train on beside the default's (data.extra_train_worlds: another seed's streets and everything on
+    # them): six train drives of 50 frames as the default's, the one val drive the layouts need, no odometry. A
+    # drive's streets depend on the seed and the drive's index only, so trainworld-seed<k> and valworld-seed<k>
+    # share their first drives: run detection --worlds refuses a seed its checkpoints trained on
+    "trainworld": SynthPreset("trainworld", train_drives=6, val_drives=1, frames_per_drive=50, odometry_sequences=0,
+                              chunk_frames=25),
     "large": SynthPreset("large", train_drives=40, val_drives=10, frames_per_drive=80, odometry_sequences=2,
                          odometry_frames=1100, chunk_frames=25),
 }
