@@ -701,6 +701,36 @@ def _building(b: _Builder, corners: np.ndarray, height: float, style: int, tint:
     b.add(M.concat(parts))
 
 
+def _lot_corners(path: RoadPath, s_mid: float, width: float, near: float, far: float) -> np.ndarray:
+    """(4, 2) corners [m], counter-clockwise, of a building lot ``width`` long along the road centred at arc length
+    ``s_mid``, between the lateral offsets ``near`` and ``far`` (left of the road's direction positive)."""
+    p, h = path.at(np.array([s_mid]))
+    f = np.array([np.cos(h[0]), np.sin(h[0])])
+    left = np.array([-f[1], f[0]])
+    c = p[0]
+    corners = np.array([c - f * width / 2 + left * near, c + f * width / 2 + left * near,
+                        c + f * width / 2 + left * far, c - f * width / 2 + left * far])
+    return corners[::-1] if _area(corners) < 0 else corners
+
+
+def _lot_is_free(corners: np.ndarray, index: RoadIndex, occ: Occupancy) -> bool:
+    """True when no point of the lot's outline lies in the street band and the lot overlaps nothing placed."""
+    edges = np.vstack([corners[k] + (corners[(k + 1) % 4] - corners[k]) * t
+                       for k in range(4) for t in np.linspace(0, 1, 8, endpoint=False)])
+    return not index.in_band(edges, *XS.street_band).any() and occ.free(corners)
+
+
+def _place_building(b: _Builder, corners: np.ndarray, floors_n: tuple[int, int], rng: np.random.Generator) -> float:
+    """A building of a random facade style, floor count in ``floors_n`` and tint on the lot; returns its height [m].
+    Draws from ``rng`` in this order: style, floors, tint."""
+    style = int(rng.integers(len(FACADE_STYLES)))
+    st = FACADE_STYLES[style]
+    height = st.ground_m + int(rng.integers(*floors_n)) * st.floor_m
+    tint = BUILDING_TINTS[rng.integers(len(BUILDING_TINTS))] * rng.uniform(0.85, 1.1)
+    _building(b, corners, height, style, tint)
+    return height
+
+
 BUILDING_ROWS = (  # (distance of the front behind the sidewalk [m], depth [m], floors above the ground floor)
     ((0.3, 3.5), (8.0, 16.0), (1, 7)),
     ((22.0, 28.0), (10.0, 20.0), (2, 10)),
@@ -718,28 +748,13 @@ def _add_buildings(b: _Builder, path: RoadPath, index: RoadIndex, occ: Occupancy
                 s += rng.uniform(2, 12)
             setback = rng.uniform(*setback_m)
             depth = rng.uniform(*depth_m)
-            mid = s + width / 2
-            p, h = path.at(np.array([mid]))
-            f = np.array([np.cos(h[0]), np.sin(h[0])])
-            left = np.array([-f[1], f[0]])
             near = kerb + sign * (XS.sidewalk + setback)
-            far = near + sign * depth
-            c = p[0]
-            corners = np.array([c - f * width / 2 + left * near, c + f * width / 2 + left * near,
-                                c + f * width / 2 + left * far, c - f * width / 2 + left * far])
-            if _area(corners) < 0:
-                corners = corners[::-1]
-            edges = np.vstack([corners[k] + (corners[(k + 1) % 4] - corners[k]) * t
-                               for k in range(4) for t in np.linspace(0, 1, 8, endpoint=False)])
-            if index.in_band(edges, *XS.street_band).any() or not occ.free(corners):
+            corners = _lot_corners(path, s + width / 2, width, near, near + sign * depth)
+            if not _lot_is_free(corners, index, occ):
                 s += 2.0
                 continue
             occ.add(corners)
-            style = int(rng.integers(len(FACADE_STYLES)))
-            st = FACADE_STYLES[style]
-            floors = int(rng.integers(*floors_n))
-            tint = BUILDING_TINTS[rng.integers(len(BUILDING_TINTS))] * rng.uniform(0.85, 1.1)
-            _building(b, corners, st.ground_m + floors * st.floor_m, style, tint)
+            _place_building(b, corners, floors_n, rng)
             s += width
 
 
@@ -886,27 +901,13 @@ def _add_houses(b: _Builder, path: RoadPath, index: RoadIndex, occ: Occupancy, r
         s = rng.uniform(0, 8)
         while s < path.length:
             width = rng.uniform(8, 13)
-            p, h = path.at(np.array([s + width / 2]))
-            f = np.array([np.cos(h[0]), np.sin(h[0])])
-            left = np.array([-f[1], f[0]])
             near = kerb + sign * (XS.sidewalk + rng.uniform(*garden_m))
-            far = near + sign * rng.uniform(*depth_m)
-            c = p[0]
-            corners = np.array([c - f * width / 2 + left * near, c + f * width / 2 + left * near,
-                                c + f * width / 2 + left * far, c - f * width / 2 + left * far])
-            if _area(corners) < 0:
-                corners = corners[::-1]
-            edges = np.vstack([corners[k] + (corners[(k + 1) % 4] - corners[k]) * t
-                               for k in range(4) for t in np.linspace(0, 1, 8, endpoint=False)])
-            if index.in_band(edges, *XS.street_band).any() or not occ.free(corners):
+            corners = _lot_corners(path, s + width / 2, width, near, near + sign * rng.uniform(*depth_m))
+            if not _lot_is_free(corners, index, occ):
                 s += 2.0
                 continue
             occ.add(corners)
-            style = int(rng.integers(len(FACADE_STYLES)))
-            st = FACADE_STYLES[style]
-            height = st.ground_m + int(rng.integers(*floors_n)) * st.floor_m
-            tint = BUILDING_TINTS[rng.integers(len(BUILDING_TINTS))] * rng.uniform(0.85, 1.1)
-            _building(b, corners, height, style, tint)
+            height = _place_building(b, corners, floors_n, rng)
             # a pitched roof over the depth: corners k and 3 - k share a side across the depth in either order
             ridge = corners + 0.48 * (corners[::-1] - corners)
             rv, rf = M.prism(corners, ridge, height, height + rng.uniform(1.8, 3.2))

@@ -3,11 +3,13 @@ the start of a two-process torchrun command."""
 
 from __future__ import annotations
 
+import logging
 import shutil
 import socket
 import sys
 
 import pytest
+import torch
 
 from pipeline.completion.model import DCU
 from pipeline.torchutil import save_checkpoint
@@ -42,3 +44,18 @@ def torchrun_two() -> list[str]:
         port = sock.getsockname()[1]
     return [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_addr", "127.0.0.1",
             "--master_port", str(port), "-m", "pipeline.cli"]
+
+
+@pytest.fixture
+def one_thread_clean_log():
+    """One torch thread; the run-log handlers a command adds (bound to this test's stderr) are removed after."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    logger = logging.getLogger("pipeline")
+    handlers = list(logger.handlers)
+    yield
+    torch.set_num_threads(n)
+    for h in logger.handlers[:]:
+        if h not in handlers:
+            logger.removeHandler(h)
+            h.close()

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import logging
 
 import numpy as np
 import pytest
@@ -27,18 +26,8 @@ VAL_IDS = ["000001", "000002", "000004", "000005"]
 
 
 @pytest.fixture(autouse=True)
-def _one_thread_and_clean_log():
-    """One torch thread; the run log handlers a command adds (bound to this test's stderr) are removed after."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    logger = logging.getLogger("pipeline")
-    handlers = list(logger.handlers)
-    yield
-    torch.set_num_threads(n)
-    for h in logger.handlers[:]:
-        if h not in handlers:
-            logger.removeHandler(h)
-            h.close()
+def _one_thread_and_clean_log(one_thread_clean_log):
+    """One torch thread and a clean run log for every test here (the shared fixture)."""
 
 
 def error_lines(capsys) -> list[str]:

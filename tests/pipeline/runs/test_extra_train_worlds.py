@@ -35,19 +35,8 @@ LABEL0 = "synthetic world (preset default, seed 0)"
 
 
 @pytest.fixture(autouse=True)
-def _one_thread_and_clean_log():
-    """One torch thread; the run-log handlers a command adds are removed after the test."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    logger = logging.getLogger("pipeline")
-    handlers = list(logger.handlers)
-    yield
-    torch.set_num_threads(n)
-    for h in logger.handlers[:]:
-        if h not in handlers:
-            logger.removeHandler(h)
-            h.close()
-
+def _one_thread_and_clean_log(one_thread_clean_log):
+    """One torch thread and a clean run log for every test here (the shared fixture)."""
 
 # ----------------------------------------------------------------------------------------- the preset
 def test_trainworld_preset_is_six_train_drives_and_the_one_val_drive():
