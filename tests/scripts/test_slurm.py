@@ -185,7 +185,6 @@ def test_twenty_thousand_hosts_do_not_kill_the_job_with_sigpipe(fake, tmp_path):
 @pytest.mark.slow
 def test_array_tasks_and_merge_through_srun_equal_one_unsharded_run(fake, depth_tree, tmp_path, one_torch_thread):
     """The scripts end to end: srun runs the real command (a Python process per task)."""
-    from pipeline.cli import main
     from pipeline.completion.model import DCU
     from pipeline.torchutil import save_checkpoint
 
@@ -206,7 +205,11 @@ def test_array_tasks_and_merge_through_srun_equal_one_unsharded_run(fake, depth_
         assert res.returncode == 0, res.stderr[-2000:]
     res = run("merge.sbatch", *args, "--out", str(sharded), **env)
     assert res.returncode == 0, res.stderr[-2000:]
-    assert main([*args, "--out", str(whole)]) == 0
+    # the unsharded reference in a process of its own too: figures drawn in this test process would carry the
+    # matplotlib style that other tests' imports left (evo's plot module sets its own on import)
+    ref = subprocess.run([sys.executable, "-m", "pipeline.cli", *args, "--out", str(whole)], capture_output=True,
+                         text=True, timeout=600, env={**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)})
+    assert ref.returncode == 0, ref.stderr[-2000:]
 
     def hashes(root: Path) -> dict[str, str]:
         return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(root.rglob("*"))

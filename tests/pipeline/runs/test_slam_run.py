@@ -220,7 +220,7 @@ def test_shards_export_their_frames_then_the_runs_start(world, tmp_path, capsys,
     out = Path("res")  # relative, as the default results/: the ORB-SLAM child runs in another folder
     args = slam_args(world, out, "--modes", "rgbd_sparse", "--runs", "1")
     assert main(args + ["--shard", "0/2"]) == 0
-    assert "shard 0/2 done" in capsys.readouterr().out
+    assert "shard 0/2 of sequence 00 done" in capsys.readouterr().out
     pngs = sorted(p.name for p in (out / "slam/00/depth/sparse/sparse").glob("*.png"))
     assert pngs == [f"{i:06d}.png" for i in range(0, N, 2)]
     assert not (out / "slam/00/summary.json").exists()
