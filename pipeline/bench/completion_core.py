@@ -35,7 +35,7 @@ much less, but ``make bench`` should still export that tunable (it must be set b
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Callable, Optional
+from typing import Optional
 
 import numpy as np
 
@@ -82,13 +82,6 @@ def _frame() -> tuple[np.ndarray, np.ndarray, str]:
 def _details(timing, **more) -> dict:
     """A timing's fields (and ``more``) as a figure's details."""
     return {**{k: v for k, v in timing.to_json().items() if k != "hz"}, **more}
-
-
-def _median_call_s(fn: Callable[[], object], n: int, warmup: int = 20) -> float:
-    """Median seconds of ``fn()`` on the CPU (:func:`pipeline.timing.time_call`)."""
-    from pipeline.timing import time_call
-
-    return time_call(fn, "cpu", warmup=warmup, runs=n).median_s
 
 
 def measure_pseudo_depth(n: int = 400) -> dict[str, object]:
@@ -156,11 +149,6 @@ def forward_timing(width: float, device: str = "cpu", precision: str = "fp32", w
             model(rgb, sparse, pseudo)
 
     return time_call(forward, dev, warmup=warmup, runs=runs)  # warm-up: oneDNN primitives / cuDNN algorithms
-
-
-def time_forward_cpu(width: float, runs: int = 2) -> float:
-    """Median seconds per 352x1216 frame of a unit at ``width`` on the CPU (float32, torch's threads)."""
-    return forward_timing(width, "cpu", "fp32", warmup=1, runs=runs).median_s
 
 
 def onnxruntime_forward_timing(width: float, warmup: int = 1, runs: int = 3, threads: Optional[int] = None):

@@ -8,6 +8,7 @@ Both return an object with the :class:`~pipeline.completion.infer.Completer` int
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 BACKENDS = ("torch", "onnxruntime")
 
@@ -23,3 +24,17 @@ def load_completer(weights: os.PathLike | str, backend: str = "torch", device: s
 
         return OnnxCompleter.from_onnx(weights, device=device)
     raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+
+
+_CACHED: dict = {}
+
+
+def cached_completer(weights: os.PathLike | str, backend: str = "torch", device: str = "auto"):
+    """:func:`load_completer` of ``weights``, loaded once per process and again when the file changes (per-frame
+    workers call this per frame); one completer is kept at a time."""
+    st = Path(weights).stat()
+    key = (str(Path(weights).resolve()), st.st_size, st.st_mtime_ns, backend, device)
+    if key not in _CACHED:
+        _CACHED.clear()
+        _CACHED[key] = load_completer(weights, backend, device)
+    return _CACHED[key]

@@ -221,15 +221,3 @@ class Completer:
         """
         K = check_frame_arrays(rgb, sparse, K)
         return dataclasses.replace(self(rgb, sparse, pp_threshold=pp_threshold), K=K)
-
-
-_CACHED: dict = {}
-
-
-def cached_completer(weights: os.PathLike | str, device: str = "auto") -> Completer:
-    """The :class:`Completer` of a checkpoint, loaded once per process (per-frame workers call this per frame)."""
-    key = (str(weights), device)
-    if key not in _CACHED:
-        _CACHED.clear()
-        _CACHED[key] = Completer.from_checkpoint(weights, device=device)
-    return _CACHED[key]

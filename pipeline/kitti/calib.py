@@ -125,6 +125,17 @@ def read_raw_calib(cam_to_cam: PathLike, velo_to_cam: PathLike) -> Calib:
     return Calib(P=P, R0_rect=r0, Tr_velo_to_cam=np.hstack([R, T]))  # type: ignore[arg-type]
 
 
+CALIB_FORMATS = ("object", "odometry")
+"""The one-file calibrations a camera-2 frame may come with (a raw drive's is a pair: :func:`read_raw_calib`)."""
+
+
+def read_frame_calib(path: PathLike, calib_format: str = "object") -> Calib:
+    """A frame's one-file calibration: an object ``calib/*.txt`` or an odometry ``calib.txt``."""
+    if calib_format not in CALIB_FORMATS:
+        raise ValueError(f"calib_format must be one of {CALIB_FORMATS}, got {calib_format!r}")
+    return read_object_calib(path) if calib_format == "object" else read_odometry_calib(path)
+
+
 # ----------------------------------------------------------------------------------------- writers
 def _fmt(m: np.ndarray) -> str:
     return " ".join(f"{v:.12e}" for v in np.asarray(m, dtype=np.float64).ravel())

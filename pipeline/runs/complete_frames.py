@@ -45,7 +45,6 @@ STAGE_GROUPS = {"lidar": ("sparse", "pseudo"), "network": NETWORK_KINDS}
 STAGES_DIR = ".complete"
 OBJECT_SPLITS = {"training": "trainval", "testing": "test"}  # folder -> the ObjectLayout split that reads it
 DRIVE_SPLITS = ("train", "val")
-CALIB_FORMATS = ("object", "odometry")  # one-file calibrations; a raw drive's is a pair (FrameSpec.calib_velo_to_cam)
 
 
 # ----------------------------------------------------------------------------------------- one frame's files
@@ -81,22 +80,13 @@ class FrameSpec:
         return [Path(self.image)] + [Path(p) for p in rest]
 
 
-def read_calib(path: os.PathLike | str, calib_format: str = "object"):
-    """A KITTI object ``calib/*.txt`` or odometry ``calib.txt`` as a :class:`~pipeline.kitti.calib.Calib`."""
-    from pipeline.kitti.calib import read_object_calib, read_odometry_calib
-
-    if calib_format not in CALIB_FORMATS:
-        raise ValueError(f"calib_format must be one of {CALIB_FORMATS}, got {calib_format!r}")
-    return read_object_calib(path) if calib_format == "object" else read_odometry_calib(path)
-
-
 def frame_calib(spec: FrameSpec):
     """The :class:`~pipeline.kitti.calib.Calib` of a frame: its one calib file, or a raw drive's pair."""
-    from pipeline.kitti.calib import read_raw_calib
+    from pipeline.kitti.calib import read_frame_calib, read_raw_calib
 
     if spec.calib_format == "raw":
         return read_raw_calib(spec.calib, spec.calib_velo_to_cam)
-    return read_calib(spec.calib, spec.calib_format)
+    return read_frame_calib(spec.calib, spec.calib_format)
 
 
 def image_shape(path: os.PathLike | str) -> tuple[int, int]:
@@ -149,19 +139,11 @@ def frame_maps(spec: FrameSpec, kinds: Sequence[str], completer=None, K: Optiona
 
 
 # ----------------------------------------------------------------------------------------- the unit
-_LOADED: dict = {}
-
-
 def loaded_completer(weights: os.PathLike | str, backend: str = "torch", device: str = "auto"):
     """The completer of ``weights`` run by ``backend``, loaded once per process (and again if the file changes)."""
-    from pipeline.completion.backends import load_completer
+    from pipeline.completion.backends import cached_completer
 
-    st = Path(weights).stat()
-    key = (str(Path(weights).resolve()), st.st_size, st.st_mtime_ns, backend, device)
-    if key not in _LOADED:
-        _LOADED.clear()
-        _LOADED[key] = load_completer(weights, backend, device)
-    return _LOADED[key]
+    return cached_completer(weights, backend, device)
 
 
 def resolve_weights(weights: Optional[os.PathLike | str], backend: str = "torch") -> Path:
@@ -224,7 +206,9 @@ def complete_frame(image: os.PathLike | str, out: os.PathLike | str, kinds: Sequ
     if calib is not None and K is not None:
         raise DataError("give the calibration or the intrinsics, not both", calib)
     if calib is not None:
-        K = read_calib(calib, calib_format).P[2][:, :3].copy()
+        from pipeline.kitti.calib import read_frame_calib
+
+        K = read_frame_calib(calib, calib_format).P[2][:, :3].copy()
     spec = FrameSpec("frame", str(image), str(out), "{kind}.png", scan=None if scan is None else str(scan),
                      calib=None if calib is None else str(calib), calib_format=calib_format,
                      sparse=None if sparse is None else str(sparse))

@@ -26,7 +26,6 @@ thread count (``--speed-runs``).
 from __future__ import annotations
 
 import argparse
-import functools
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -206,18 +205,11 @@ class PredictJob:
         return predict_frame(self, item)
 
 
-@functools.lru_cache(maxsize=1)
-def backend_completer(weights: str, backend: str, device: str):
-    """The completer of ``weights`` run by ``backend``, loaded once per process
-    (:func:`pipeline.completion.backends.load_completer`; per-frame workers call this per frame)."""
-    from pipeline.completion.backends import load_completer
-
-    return load_completer(weights, backend, device)
-
-
 def job_completer(job: PredictJob):
-    """The completer ``job`` predicts with, in this process."""
-    return backend_completer(job.weights, job.backend, job.device)
+    """The completer ``job`` predicts with, loaded once per process (per-frame workers call this per frame)."""
+    from pipeline.completion.backends import cached_completer
+
+    return cached_completer(job.weights, job.backend, job.device)
 
 
 def predict_frame(job: PredictJob, item: tuple[str, object]) -> dict:

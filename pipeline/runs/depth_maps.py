@@ -54,9 +54,9 @@ def completion_weights(cfg: CompletionConfig, override: Optional[Path] = None, *
 
 def completer(weights: str, device: str):
     """The cached :class:`~pipeline.completion.infer.Completer` of ``weights`` in this process."""
-    from pipeline.completion.infer import cached_completer
+    from pipeline.completion.backends import cached_completer
 
-    return cached_completer(weights, device)
+    return cached_completer(weights, "torch", device)
 
 
 # ----------------------------------------------------------------------------------------- one frame
@@ -73,14 +73,14 @@ class DepthItem:
 
 def sparse_depth(item: DepthItem, shape: Optional[tuple[int, int]] = None) -> np.ndarray:
     """The scan of ``item`` projected into camera 2, (H, W) [m], 0 where no return (image size from its PNG)."""
-    from pipeline.kitti.calib import read_object_calib, read_odometry_calib
+    from pipeline.kitti.calib import read_frame_calib
     from pipeline.kitti.files import read_png_info, read_velodyne
     from pipeline.kitti.geometry import sparse_depth_from_scan
 
     if shape is None:
         info = read_png_info(item.image)
         shape = (info.height, info.width)
-    calib = read_object_calib(item.calib) if item.calib_format == "object" else read_odometry_calib(item.calib)
+    calib = read_frame_calib(item.calib, item.calib_format)
     return sparse_depth_from_scan(read_velodyne(item.scan), calib, shape, cam=2)
 
 
