@@ -1,6 +1,7 @@
 # The embedded default's F-PointNet detectors, sized for 2 CPU cores: F-PointNet v1 at width 0.25 with
 # N = 256 frustum points and M = 128 object points (the paper's model is width 1.0, N 1024, M 512; the N study
-# is configs/detection_n1024.yaml). Training: the train split's ground-truth boxes, 5 jittered frustums per box,
+# is configs/detection_n1024.yaml). Training: the train split's ground-truth boxes of the embedded world and of two
+# more streets (data.extra_train_worlds: renders of preset trainworld, seeds 100 and 101), 2 jittered frustums per box,
 # class-balanced epochs (a class of n frustums drawn with weight n^-0.5), Adam 1e-3 halved every 4 epochs; the
 # last train drive (frames 250-299) is held out, and training stops when its box error (1 - the class-balanced
 # share of held-out boxes at the KITTI 3D IoU) has not improved by 1 % for 4 epochs (read as a 3-epoch mean;
@@ -14,13 +15,18 @@
 # Why at least 16: with at least 8, seed 2 of the sparse detector stopped at epoch 8 with its best at epoch 1
 # (held-out box error 0.65) while seeds 0 and 1 found their best at epochs 13 and 12, after the lr had halved
 # twice; judged on the held-out curves only.
+# Why the two extra worlds: trained on the embedded world's 250 train frames alone, the held-out box error of
+# the three sparse seeds' kept epochs was 0.346 / 0.621 / 0.659 (the training loss as low for all three: the
+# network learnt that world's streets); with the 600 train frames of trainworlds 100 and 101 beside them
+# (850 frames, 12,905 frustums at 2 per box: 1.3 times the 9,853 of 5 per box on 250 frames) it is
+# 0.242 / 0.217 / 0.215 (held-out frames unchanged: the embedded world's last train drive).
 name: detection_default
 data:
   synth_preset: default
   synth_seed: 0
   # seeds of preset-trainworld renders whose train frames join the training (README, "Training that converges");
-  # empty: the shipped weights were trained without them
-  extra_train_worlds: []
+  # rendered on first use into data/synth/trainworld-seed<k> (about 8 minutes each on one worker)
+  extra_train_worlds: [100, 101]
 detection:
   inputs: [sparse, dense, dense_pp]
   dense_policy: sparse_fill
@@ -33,7 +39,7 @@ detection:
   lr_decay: 0.5
   decay_every: 4
   jitter: 0.1
-  augment_per_box: 5
+  augment_per_box: 2
   class_balance: 0.5
   holdout_frames: 50
   patience: 4

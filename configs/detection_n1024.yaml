@@ -8,6 +8,7 @@ name: detection_n1024
 data:
   synth_preset: default
   synth_seed: 0
+  extra_train_worlds: [100, 101]
 detection:
   inputs: [sparse, dense_pp]
   dense_policy: sparse_fill
@@ -20,7 +21,7 @@ detection:
   lr_decay: 0.5
   decay_every: 4
   jitter: 0.1
-  augment_per_box: 5
+  augment_per_box: 2
   class_balance: 0.5
   holdout_frames: 50
   patience: 4

@@ -57,16 +57,25 @@ class Timing:
         return {**asdict(self), "hz": self.hz}
 
 
+def cpu_model(cpuinfo: str) -> Optional[str]:
+    """The first ``model name`` (x86) or ``Model`` / ``Hardware`` (Arm) value of ``/proc/cpuinfo`` text."""
+    found: dict[str, str] = {}
+    for line in cpuinfo.splitlines():
+        key, sep, value = line.partition(":")
+        key, value = key.strip().lower(), value.strip()
+        if sep and value and key in ("model name", "model", "hardware") and key not in found:
+            found[key] = value
+    return next((found[k] for k in ("model name", "model", "hardware") if k in found), None)
+
+
 def cpu_name() -> str:
-    """The CPU model (``model name`` of ``/proc/cpuinfo``; else ``platform.processor()`` or the architecture)."""
+    """This machine's CPU model (:func:`cpu_model` of ``/proc/cpuinfo``; else ``platform.processor()`` or the
+    architecture)."""
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            key, sep, value = line.partition(":")
-            if sep and key.strip().lower() == "model name" and value.strip():
-                return value.strip()
+        model = cpu_model(Path("/proc/cpuinfo").read_text())
     except OSError:
-        pass
-    return platform.processor() or platform.machine()
+        model = None
+    return model or platform.processor() or platform.machine()
 
 
 def device_name(device) -> str:

@@ -32,8 +32,7 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping, Optional, Union
 
 from pipeline.fsutil import write_text_atomic
-
-CPUINFO = Path("/proc/cpuinfo")
+from pipeline.timing import cpu_name
 
 
 @dataclass(frozen=True)
@@ -89,29 +88,14 @@ class FigureRecord:
         return doc
 
 
-def cpu_model(cpuinfo: str) -> Optional[str]:
-    """The first ``model name`` (x86) or ``Model`` / ``Hardware`` (Arm) value of ``/proc/cpuinfo`` text."""
-    found: dict[str, str] = {}
-    for line in cpuinfo.splitlines():
-        key, sep, value = line.partition(":")
-        key, value = key.strip().lower(), value.strip()
-        if sep and value and key in ("model name", "model", "hardware") and key not in found:
-            found[key] = value
-    return next((found[k] for k in ("model name", "model", "hardware") if k in found), None)
-
-
 def this_machine() -> Machine:
     """The facts of the machine this process runs on (imports torch)."""
     import torch
 
-    try:
-        model = cpu_model(CPUINFO.read_text())
-    except OSError:
-        model = None
     cuda = torch.cuda.get_device_name(torch.cuda.current_device()) if torch.cuda.is_available() else None
     usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     return Machine(platform=platform.platform(), python=platform.python_version(),
-                   cpu_model=model or platform.processor() or platform.machine(), cpu_cores=os.cpu_count() or 1,
+                   cpu_model=cpu_name(), cpu_cores=os.cpu_count() or 1,
                    cpus_usable=usable, torch=torch.__version__, cuda_device=cuda)
 
 

@@ -41,7 +41,7 @@ import json
 import logging
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Callable, Mapping, Optional, Sequence
+from typing import TYPE_CHECKING, Callable, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -69,6 +69,9 @@ from pipeline.runs.depth_maps import (
 from pipeline.runs.detection_figures import write_figures
 from pipeline.runs.detection_report import CLASSES, DetectionSummary, ap_block, markdown_summary
 from pipeline.stages import Shard
+
+if TYPE_CHECKING:
+    from detection.frustum import FrustumSet
 
 log = logging.getLogger("pipeline")
 
@@ -105,7 +108,8 @@ def register(groups) -> None:
                    help="2D detections in F-PointNet's format (default <object>/rgb_detections/"
                    "rgb_detection_<split>.txt)")
     r.add_argument("--weights", type=Path, default=None, metavar="DIR",
-                   help="folder with one checkpoint <input>.pt per input (default: the shipped weights)")
+                   help="folder with <input>/seed<k>.pt for every seed of detection.seeds (or one <input>.pt) "
+                   "per input (default: the shipped weights)")
     r.add_argument("--train", action="store_true",
                    help="train each input's detector on the train split first (cached) and use those weights")
     r.add_argument("--export-pickle", action="store_true",
@@ -345,10 +349,11 @@ def world_frame_ids(frame_ids: np.ndarray, seed: int) -> np.ndarray:
 
 
 def world_frustums(world: World, name: str, cfg: ExperimentConfig, out: Path, *, workers: int = 1,
-                   export_pickle: bool = False):
+                   export_pickle: bool = False) -> tuple[FrustumSet, int]:
     """The training frustums of input ``name`` on the train frames of extra train world ``world`` (all of them:
-    held-out frames and ``max_train_frames`` concern the main tree), with :func:`world_frame_ids`; depth maps and
-    frustums are cached under ``<out>/detection/trainworlds/<world>/`` (its own ids, its own folders)."""
+    held-out frames and ``max_train_frames`` concern the main tree), with :func:`world_frame_ids`, and the number
+    of those frames; depth maps and frustums are cached under ``<out>/detection/trainworlds/<world>/`` (its own
+    ids, its own folders)."""
     dc = cfg.detection
     frames = ObjectLayout(world.root).frames("train")
     if not frames:
@@ -359,7 +364,7 @@ def world_frustums(world: World, name: str, cfg: ExperimentConfig, out: Path, *,
         ensure_depth(frames, (source,), cfg, wout, world.root, workers=workers, desc=f"depth train {world.name}")
     fs = frustum_stage("train", name, frames, cfg, wout, world.root, n_points=dc.n_points, workers=workers,
                        export_pickle=export_pickle)
-    return replace(fs, frame_ids=world_frame_ids(fs.frame_ids, world.seed))
+    return replace(fs, frame_ids=world_frame_ids(fs.frame_ids, world.seed)), len(frames)
 
 
 def world_out(out: Path, world: World) -> Path:
@@ -418,8 +423,8 @@ def train_input(name: str, cfg: ExperimentConfig, src: DataSource, out: Path, *,
 
         world_sets = [world_frustums(w, name, cfg, out, workers=workers, export_pickle=export_pickle)
                       for w in src.train_worlds]
-        world_frames = sum(len(ObjectLayout(w.root).frames("train")) for w in src.train_worlds)
-        fs = FrustumSet.concat([fs, *world_sets])
+        world_frames = sum(n for _, n in world_sets)
+        fs = FrustumSet.concat([fs, *(s for s, _ in world_sets)])
     else:
         world_frames = 0
     if len(fs) < 2:

@@ -127,3 +127,11 @@ def test_methods_that_cannot_be_honest_are_refused(device, method):
 def test_runs_must_be_positive():
     with pytest.raises(ValueError, match="runs"):
         time_call(lambda: None, "cpu", runs=0)
+
+
+def test_cpu_model_parses_x86_and_arm_cpuinfo():
+    x86 = "processor\t: 0\nvendor_id\t: GenuineIntel\nmodel\t\t: 85\nmodel name\t: Intel(R) Xeon(R) Gold 6130\n"
+    assert timing.cpu_model(x86) == "Intel(R) Xeon(R) Gold 6130"  # "model name", not the numeric "model"
+    assert timing.cpu_model("processor\t: 0\nCPU part\t: 0xd0c\n\nHardware\t: BCM2835\nModel\t: Raspberry Pi 4\n") \
+        == "Raspberry Pi 4"
+    assert timing.cpu_model("processor : 0\n") is None

@@ -12,7 +12,6 @@ import pytest
 
 from pipeline.bench import (
     Machine,
-    cpu_model,
     figure_records,
     history_path,
     is_gpu_figure,
@@ -28,14 +27,6 @@ GPU_BOX = dataclasses.replace(CPU_BOX, cpu_model="Other CPU", cuda_device="NVIDI
 OLD = {"stale_figure_hz": {"value": 1.0, "device": "Old CPU", "machine": {"cpu_model": "Old CPU"}},
        "eval_depth_s_1000_frames": {"value": 99.0, "device": "Old CPU", "machine": {"cpu_model": "Old CPU"}},
        "machine": "x86_64 old-host python 3.10"}
-
-
-def test_cpu_model_parses_x86_and_arm_cpuinfo():
-    x86 = "processor\t: 0\nvendor_id\t: GenuineIntel\nmodel\t\t: 85\nmodel name\t: Intel(R) Xeon(R) Gold 6130\n"
-    assert cpu_model(x86) == "Intel(R) Xeon(R) Gold 6130"  # "model name", not the numeric "model"
-    assert cpu_model("processor\t: 0\nCPU part\t: 0xd0c\n\nHardware\t: BCM2835\nModel\t: Raspberry Pi 4\n") \
-        == "Raspberry Pi 4"
-    assert cpu_model("processor : 0\n") is None
 
 
 def test_gpu_figures_are_named_by_the_word_gpu():

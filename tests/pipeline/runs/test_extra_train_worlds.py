@@ -58,8 +58,11 @@ def test_trainworld_preset_is_six_train_drives_and_the_one_val_drive():
 # ----------------------------------------------------------------------------------------- the config key
 def test_extra_train_worlds_default_empty_and_validated(tmp_path):
     assert load_config(ExperimentConfig).data.extra_train_worlds == ()
-    for name in ("completion_default", "detection_default"):
-        assert load_config(ExperimentConfig, REPO / "configs" / f"{name}.yaml").data.extra_train_worlds == ()
+    assert load_config(ExperimentConfig, REPO / "configs" / "completion_default.yaml").data.extra_train_worlds == ()
+    # the shipped detectors' recipe trains on two more streets (configs/detection_default.yaml's comment says why)
+    for name in ("detection_default", "detection_n1024"):
+        cfg = load_config(ExperimentConfig, REPO / "configs" / f"{name}.yaml")
+        assert cfg.data.extra_train_worlds == (100, 101) and cfg.detection.augment_per_box == 2
     cfg = load_config(ExperimentConfig, None, ["data.extra_train_worlds=[100, 101]"])
     assert cfg.data.extra_train_worlds == (100, 101)
     bad = {"[100, 100]": "twice", "[0]": "own seed 0", "[-1]": ">= 0", "[1.5]": "integer", "7": "list"}
