@@ -8,6 +8,7 @@ Both return an object with the :class:`~pipeline.completion.infer.Completer` int
 from __future__ import annotations
 
 import os
+from collections import OrderedDict
 from pathlib import Path
 
 BACKENDS = ("torch", "onnxruntime")
@@ -26,15 +27,20 @@ def load_completer(weights: os.PathLike | str, backend: str = "torch", device: s
     raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
 
 
-_CACHED: dict = {}
+CACHE_SIZE = 4
+"""Completers :func:`cached_completer` keeps per process (the indoor study scores two units on every frame)."""
+_CACHED: "OrderedDict[tuple, object]" = OrderedDict()
 
 
 def cached_completer(weights: os.PathLike | str, backend: str = "torch", device: str = "auto"):
     """:func:`load_completer` of ``weights``, loaded once per process and again when the file changes (per-frame
-    workers call this per frame); one completer is kept at a time."""
+    workers call this per frame); the :data:`CACHE_SIZE` most recently used are kept."""
     st = Path(weights).stat()
     key = (str(Path(weights).resolve()), st.st_size, st.st_mtime_ns, backend, device)
-    if key not in _CACHED:
-        _CACHED.clear()
+    if key in _CACHED:
+        _CACHED.move_to_end(key)
+    else:
         _CACHED[key] = load_completer(weights, backend, device)
+        while len(_CACHED) > CACHE_SIZE:
+            _CACHED.popitem(last=False)
     return _CACHED[key]

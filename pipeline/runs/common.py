@@ -82,6 +82,11 @@ class DataSource:
             return self.label
         return f"{self.label} + trainworlds {', '.join(str(w.seed) for w in self.train_worlds)}"
 
+    def extra_worlds_record(self) -> dict:
+        """``{"extra_train_worlds": [seeds]}`` for a stage's identity and results when extra train worlds join the
+        training, else ``{}`` (a training without them keeps the identity it had before the key existed)."""
+        return {"extra_train_worlds": [w.seed for w in self.train_worlds]} if self.train_worlds else {}
+
     def trained_worlds_json(self) -> list[dict]:
         """The worlds a training on this source sees, for checkpoint metas (``train_worlds``; empty for a user's
         tree): the embedded world, then the extra train worlds."""

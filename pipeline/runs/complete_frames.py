@@ -139,13 +139,6 @@ def frame_maps(spec: FrameSpec, kinds: Sequence[str], completer=None, K: Optiona
 
 
 # ----------------------------------------------------------------------------------------- the unit
-def loaded_completer(weights: os.PathLike | str, backend: str = "torch", device: str = "auto"):
-    """The completer of ``weights`` run by ``backend``, loaded once per process (and again if the file changes)."""
-    from pipeline.completion.backends import cached_completer
-
-    return cached_completer(weights, backend, device)
-
-
 def resolve_weights(weights: Optional[os.PathLike | str], backend: str = "torch") -> Path:
     """``weights``, or the shipped checkpoint (``completion_default.pt``; ``.onnx`` beside it for onnxruntime);
     DataError naming it when it does not exist."""
@@ -217,7 +210,9 @@ def complete_frame(image: os.PathLike | str, out: os.PathLike | str, kinds: Sequ
             raise DataError("file not found", p)
     completer = None
     if any(k in NETWORK_KINDS for k in kinds):
-        completer = loaded_completer(resolve_weights(weights, backend), backend, device)
+        from pipeline.completion.backends import cached_completer
+
+        completer = cached_completer(resolve_weights(weights, backend), backend, device)
     maps = frame_maps(spec, kinds, completer, K)
     density = write_maps(spec, maps)
     return FrameResult({k: spec.output(k) for k in kinds}, density, K)
@@ -401,7 +396,9 @@ class CompleteJob:
 
     def __call__(self, spec: FrameSpec) -> dict:
         network = any(k in NETWORK_KINDS for k in self.kinds)
-        completer = loaded_completer(self.weights, self.backend, self.device) if network else None
+        from pipeline.completion.backends import cached_completer
+
+        completer = cached_completer(self.weights, self.backend, self.device) if network else None
         return write_maps(spec, frame_maps(spec, self.kinds, completer))
 
 
@@ -463,4 +460,4 @@ def complete_tree(data: os.PathLike | str, out: os.PathLike | str, kinds: Sequen
 
 
 __all__ = ["KINDS", "NETWORK_KINDS", "CompleteJob", "FrameResult", "FrameSpec", "Tree", "TreeResult",
-           "complete_frame", "complete_tree", "find_tree", "frame_calib", "frame_maps", "loaded_completer", "raw_frames", "resolve_weights"]
+           "complete_frame", "complete_tree", "find_tree", "frame_calib", "frame_maps", "raw_frames", "resolve_weights"]

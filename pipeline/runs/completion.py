@@ -112,7 +112,7 @@ def run_train(args: argparse.Namespace) -> int:
     extra_frames = world_train_frames(src)
     print(f"data: {src.train_label}", flush=True)
     # only the settings that shape the weights (and epochs): another device or PP setting reuses the run
-    worlds = {"extra_train_worlds": [w.seed for w in src.train_worlds]} if src.train_worlds else {}
+    worlds = src.extra_worlds_record()
     stage = Stage("train-completion", out, cfg.completion, COMPLETION_STAGE_KEYS,
                   inputs=[src.root / "train", *(w.root / "train" for w in src.train_worlds)],
                   extra={"seed": seed, **worlds})

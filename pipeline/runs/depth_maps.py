@@ -52,13 +52,6 @@ def completion_weights(cfg: CompletionConfig, override: Optional[Path] = None, *
     return path
 
 
-def completer(weights: str, device: str):
-    """The cached :class:`~pipeline.completion.infer.Completer` of ``weights`` in this process."""
-    from pipeline.completion.backends import cached_completer
-
-    return cached_completer(weights, "torch", device)
-
-
 # ----------------------------------------------------------------------------------------- one frame
 @dataclass(frozen=True)
 class DepthItem:
@@ -117,10 +110,11 @@ class DepthMapJob:
         from pipeline.kitti.files import read_image, write_depth_png
 
         if self.group == "completion":
+            from pipeline.completion.backends import cached_completer
             from pipeline.completion.postprocess import pp_threshold
 
             rgb = read_image(item.image)
-            res = completer(self.weights, self.device)(rgb, sparse_depth(item, rgb.shape[:2]),
+            res = cached_completer(self.weights, "torch", self.device)(rgb, sparse_depth(item, rgb.shape[:2]),
                                                        pp_threshold=pp_threshold(self.pp_mode, self.pp_threshold_m))
             maps = {"dense": res.dense, "dense_pp": res.dense_pp}
         elif self.group == "pseudo":
@@ -193,4 +187,4 @@ def ensure_depth_maps(items: Sequence[DepthItem], kinds: Sequence[str], root: Pa
 
 
 __all__ = ["DEPTH_KINDS", "NETWORK_KINDS", "DepthItem", "DepthMapJob", "DepthMaps", "completion_weights",
-           "completer", "depth_map_stage", "ensure_depth_maps", "map_folder", "sparse_depth"]
+           "depth_map_stage", "ensure_depth_maps", "map_folder", "sparse_depth"]

@@ -51,6 +51,7 @@ from pipeline.errors import DataError
 from pipeline.fsutil import write_text_atomic
 from pipeline.kitti.layouts import ObjectFrame, ObjectLayout
 from pipeline.runs.common import (
+    TRAIN_WORLD_PRESET,
     DataSource,
     World,
     add_run_args,
@@ -423,10 +424,10 @@ def train_input(name: str, cfg: ExperimentConfig, src: DataSource, out: Path, *,
 
         world_sets = [world_frustums(w, name, cfg, out, workers=workers, export_pickle=export_pickle)
                       for w in src.train_worlds]
-        world_frames = sum(n for _, n in world_sets)
+        n_frames = len(train_frames) + sum(n for _, n in world_sets)
         fs = FrustumSet.concat([fs, *(s for s, _ in world_sets)])
     else:
-        world_frames = 0
+        n_frames = len(train_frames)
     if len(fs) < 2:
         raise DataError(f"only {len(fs)} training frustums for input {name!r}: too few to train",
                         frustum_dir(out, "train", name, dc.n_points, dc))
@@ -434,14 +435,14 @@ def train_input(name: str, cfg: ExperimentConfig, src: DataSource, out: Path, *,
     stem = detector_name(seed)
     train_dir = out / "detection" / "train" / name / stem
     weights = out / "detection" / "weights" / name / f"{stem}.pt"
-    worlds = {"extra_train_worlds": [w.seed for w in src.train_worlds]} if src.train_worlds else {}
+    worlds = src.extra_worlds_record()
     shards = [shard_path(frustum_dir(o, "train", name, dc.n_points, dc), "train", source, policy)
               for o in (out, *(world_out(out, w) for w in src.train_worlds))]
     stage = Stage(f"train-detection-{name}-{stem}", train_dir, dc, TRAIN_KEYS, inputs=shards,
                   extra={"input": name, "source": source, "policy": policy, "weights": str(weights),
                          "train_seed": seed, **worlds})
     extra = {"input": name, "source": source, "policy": policy, "data": src.train_label, "frustums": len(fs),
-             "holdout_frustums": len(holdout), "frames": len(train_frames) + world_frames, "holdout_frames": len(held),
+             "holdout_frustums": len(holdout), "frames": n_frames, "holdout_frames": len(held),
              "train_seed": seed, **worlds}
     if src.world is not None:
         extra["train_worlds"] = src.trained_worlds_json()
@@ -459,7 +460,7 @@ def train_input(name: str, cfg: ExperimentConfig, src: DataSource, out: Path, *,
         last = res.history[kept] if res.history else {}
         return {"weights": str(weights), "final_loss": last.get("total"), "holdout_loss": last.get("holdout_loss"),
                 "best_epoch": kept, "epochs": len(res.history), "stop_reason": res.stop_reason,
-                "frustums": len(fs), "frames": len(train_frames) + world_frames, "data": src.train_label}
+                "frustums": len(fs), "frames": n_frames, "data": src.train_label}
 
     m = run_stage(stage, work)
     r = m.get("results", {})
@@ -472,8 +473,7 @@ def train_input(name: str, cfg: ExperimentConfig, src: DataSource, out: Path, *,
         save_checkpoint(weights, model, None, int(meta["epoch"]), tcfg, list(meta.get("history", [])),
                         {**extra, "best_epoch": int(meta["epoch"]), "stop_reason": r.get("stop_reason", "")},
                         data=frustum_digest(fs))
-    return TrainedDetector(name, seed, weights, r.get("final_loss"), len(fs), len(train_frames) + world_frames,
-                           r.get("best_epoch"),
+    return TrainedDetector(name, seed, weights, r.get("final_loss"), len(fs), n_frames, r.get("best_epoch"),
                            int(r.get("epochs") or 0), str(r.get("stop_reason") or ""))
 
 
@@ -825,7 +825,6 @@ def used_checkpoints(cfg: ExperimentConfig, inputs: Sequence[str], weights_dir: 
     will train on: the embedded world and ``data.extra_train_worlds``) and the completion unit when an input's
     depth maps need it. Nothing is rendered."""
     from detection.train import read_checkpoint
-    from pipeline.runs.common import TRAIN_WORLD_PRESET
     from pipeline.torchutil import load_checkpoint
 
     dc = cfg.detection

@@ -19,7 +19,6 @@ the per-frame scores are a per-frame stage (``<out>/indoor/eval/<protocol>/``), 
 from __future__ import annotations
 
 import argparse
-import functools
 import json
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -156,19 +155,6 @@ def train_method(method: str, cfg: ExperimentConfig, src: DataSource, layout, pr
 
 
 # ----------------------------------------------------------------------------------------- evaluation
-@functools.lru_cache(maxsize=4)
-def _completer(path: str, size: int, mtime_ns: int, device: str):
-    from pipeline.completion.infer import Completer
-
-    return Completer.from_checkpoint(path, device=device)
-
-
-def completer(path: str, device: str):
-    """The :class:`~pipeline.completion.infer.Completer` of ``path``, loaded once per process and file version."""
-    st = Path(path).stat()
-    return _completer(str(path), st.st_size, st.st_mtime_ns, device)
-
-
 @dataclass(frozen=True)
 class IndoorEvalJob:
     """Score one evaluation frame (picklable); items are ``(index in the split, NyuFrame)``."""
@@ -195,7 +181,9 @@ class IndoorEvalJob:
 
         index, frame = item
         rgb, depth = protocol_frame(*frame.read(), self.protocol)
-        predictors = {m: completer(w, self.device) for m, w in self.weights}
+        from pipeline.completion.backends import cached_completer
+
+        predictors = {m: cached_completer(w, "torch", self.device) for m, w in self.weights}
         return score_indoor_frame(rgb, depth, index, self.samples, predictors, self.max_depth_m, frame.path)
 
 
