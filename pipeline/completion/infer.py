@@ -1,6 +1,6 @@
 """Run a trained DenseLiDAR unit on full frames: pseudo depth, rectification, prediction, post-processing.
 
-Frames of any size are zero-padded at the bottom and right to multiples of 16 for the network and cropped
+Frames of any size are edge-padded (last row and column repeated) at the bottom and right to multiples of 16 for the network and cropped
 back, so predictions have the frame's size (as KITTI's GT). Predictions are clipped to [``min_depth_m``,
 255 m]: the floor is the nearest depth the sensor can measure (the checkpoint's ``min_depth_m``; 2 m, the LiDAR's
 minimum range, for checkpoints that do not record one), the ceiling the largest a KITTI depth PNG holds.
@@ -113,9 +113,16 @@ def check_frame_arrays(rgb: np.ndarray, sparse: np.ndarray, K: np.ndarray) -> np
 
 
 def pad_to_multiple(t: torch.Tensor, k: int = DIVISOR) -> torch.Tensor:
-    """Zero-pad (B, C, H, W) at the bottom and right so that H and W are multiples of ``k``."""
+    """Pad (B, C, H, W) at the bottom and right, repeating the last row and column, so that H and W are multiples
+    of ``k``.
+
+    Edge replication, not zeros: a band of zero depth and black RGB beside the last column is an input the unit
+    never met in training (its crops lie inside the frame), and it answered it with errors of metres along the
+    right border (on the held-out train drive, 16 frames, the shipped unit's iRMSE was 4.15 1/km with zeros and
+    2.97 with replication; the pseudo depth's 3.57).
+    """
     H, W = t.shape[-2:]
-    return F.pad(t, (0, (-W) % k, 0, (-H) % k))
+    return F.pad(t, (0, (-W) % k, 0, (-H) % k), mode="replicate")
 
 
 class Completer:
@@ -166,7 +173,7 @@ class Completer:
 
     @staticmethod
     def network_inputs(inputs: FrameInputs) -> list[torch.Tensor]:
-        """The network's inputs on the CPU, zero-padded to multiples of 16: RGB (1, 3, H', W') in [0, 1], the sparse
+        """The network's inputs on the CPU, edge-padded to multiples of 16: RGB (1, 3, H', W') in [0, 1], the sparse
         depth the unit sees and the pseudo depth (1, 1, H', W') [m], in :data:`NETWORK_INPUTS` order."""
         t = to_tensors(inputs)
         return [pad_to_multiple(t[k][None]) for k in NETWORK_INPUTS]

@@ -78,3 +78,17 @@ def test_a_floor_outside_the_depth_range_is_the_files_fault(tmp_path):
     save_checkpoint(tmp_path / "m.pt", m, {**m.hparams, "rectification": True, "min_depth_m": 300.0})
     with pytest.raises(DataError, match="min_depth_m"):
         Completer.from_checkpoint(tmp_path / "m.pt")
+
+
+def test_padding_repeats_the_last_row_and_column():
+    from pipeline.completion.infer import pad_to_multiple
+
+    t = torch.arange(3 * 5 * 7, dtype=torch.float32).reshape(1, 3, 5, 7) + 1.0  # no zeros anywhere
+    p = pad_to_multiple(t, 4)
+    assert p.shape == (1, 3, 8, 8)
+    torch.testing.assert_close(p[..., :5, :7], t)  # the frame itself is untouched
+    # the band beyond the frame repeats its edge (zeros there would be depth 0 and black RGB)
+    torch.testing.assert_close(p[..., :5, 7], t[..., :, 6])
+    torch.testing.assert_close(p[..., 5:, :7], t[..., 4:5, :].expand(1, 3, 3, 7))
+    assert float(p[0, 0, 7, 7]) == float(t[0, 0, 4, 6])
+    assert pad_to_multiple(t[..., :4, :4], 4).shape == (1, 3, 4, 4)  # already a multiple: unchanged
