@@ -4,7 +4,10 @@ The measure (lower is better: the held-out box error or loss, :data:`detection.t
 epoch is taken on frustums of train-split frames kept out of training (never on val). The rule reads the curve smoothed by a trailing mean over ``smooth`` epochs (1: the raw curve; the
 held-out loss of a few hundred frustums moves by 10-20 % from epoch to epoch at a high learning rate). Epoch e
 *improves* when its smoothed loss is below ``(1 - min_delta)`` times that of the last improving epoch (the first
-finite value improves). Training stops after ``patience`` epochs in a row without an improvement, or at the cap
+finite value improves), and also, when smoothing, when its raw loss is below ``(1 - min_delta)`` times the lowest
+raw loss before it: an epoch that sets a new held-out minimum is no plateau, whatever the mean of the epochs before
+it says (of the nine detectors of session 10, one, dense_pp seed 1, stopped on such an epoch: box error 0.287, its
+lowest, after 0.438 / 0.431 / 0.370; the other eight curves stop where they did). Training stops after ``patience`` epochs in a row without an improvement, or at the cap
 (the configured number of epochs), and the weights of the best epoch (lowest smoothed held-out loss) are kept.
 """
 
@@ -46,12 +49,18 @@ def plateau_decision(losses: Sequence[float], patience: int, min_delta: float, m
     if patience < 0 or max_epochs < 1 or min_epochs < 1 or smooth < 1 or not (0 <= min_delta < 1):
         raise ValueError(f"bad stopping rule: patience {patience}, min_delta {min_delta}, "
                          f"max_epochs {max_epochs}, min_epochs {min_epochs}, smooth {smooth}")
-    ref, best, best_epoch, since = None, math.inf, None, 0
-    for e, loss in enumerate(smoothed(losses, smooth)):
+    ref, best, best_epoch, since, raw_best = None, math.inf, None, 0, math.inf
+    for e, (loss, raw) in enumerate(zip(smoothed(losses, smooth), losses)):
+        raw = float(raw)
         if math.isfinite(loss) and loss < best:
             best, best_epoch = loss, e
+        new_raw_low = smooth > 1 and math.isfinite(raw) and raw < raw_best * (1.0 - min_delta)
+        if math.isfinite(raw):
+            raw_best = min(raw_best, raw)
         if math.isfinite(loss) and (ref is None or loss < ref * (1.0 - min_delta)):
             ref, since = loss, 0
+        elif new_raw_low:
+            since = 0
         else:
             since += 1
     n = len(losses)

@@ -70,3 +70,18 @@ def test_smoothed_by_hand():
 
     assert smoothed([3.0, 1.0, 2.0, 6.0], 2) == [3.0, 2.0, 1.5, 4.0]
     assert math.isnan(smoothed([1.0, math.nan, 2.0], 2)[2])
+
+
+def test_a_new_raw_minimum_is_no_plateau():
+    # session 10's dense_pp seed 1 (held-out box error per epoch): its 3-epoch mean had not improved since epoch 7
+    # when epoch 15 set the curve's lowest value; the rule that stopped there (16 epochs) now goes on
+    curve = [0.805, 0.660, 0.609, 0.410, 0.336, 0.316, 0.372, 0.310, 0.393, 0.405, 0.411, 0.364, 0.438, 0.431,
+             0.370, 0.287]
+    rule = dict(patience=4, min_delta=0.01, max_epochs=30, min_epochs=16, smooth=3)
+    assert not plateau_decision(curve, **rule).stop
+    assert plateau_decision(curve[:-1] + [0.308], **rule).stop  # 0.308 > 0.310 * 0.99: not a new low by 1 %
+    # four more epochs above that low and the plateau holds again (best: the lowest 3-epoch mean)
+    d = plateau_decision(curve + [0.40, 0.41, 0.42, 0.43], **rule)
+    assert d.stop and d.best_epoch == 7
+    # without smoothing the raw curve is the measure: nothing changes there
+    assert _first_stop(curve, patience=4, min_delta=0.01, max_epochs=30, min_epochs=1)[0] == 12
