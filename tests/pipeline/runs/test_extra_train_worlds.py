@@ -58,11 +58,11 @@ def test_trainworld_preset_is_six_train_drives_and_the_one_val_drive():
 # ----------------------------------------------------------------------------------------- the config key
 def test_extra_train_worlds_default_empty_and_validated(tmp_path):
     assert load_config(ExperimentConfig).data.extra_train_worlds == ()
-    assert load_config(ExperimentConfig, REPO / "configs" / "completion_default.yaml").data.extra_train_worlds == ()
-    # the shipped detectors' recipe trains on two more streets (configs/detection_default.yaml's comment says why)
-    for name in ("detection_default", "detection_n1024"):
+    # the shipped units' recipes train on two more streets (the configs' comments say why)
+    for name in ("completion_default", "detection_default", "detection_n1024"):
         cfg = load_config(ExperimentConfig, REPO / "configs" / f"{name}.yaml")
-        assert cfg.data.extra_train_worlds == (100, 101) and cfg.detection.augment_per_box == 2
+        assert cfg.data.extra_train_worlds == (100, 101)
+        assert name == "completion_default" or cfg.detection.augment_per_box == 2
     cfg = load_config(ExperimentConfig, None, ["data.extra_train_worlds=[100, 101]"])
     assert cfg.data.extra_train_worlds == (100, 101)
     bad = {"[100, 100]": "twice", "[0]": "own seed 0", "[-1]": ">= 0", "[1.5]": "integer", "7": "list"}
@@ -77,17 +77,24 @@ def test_extra_train_worlds_default_empty_and_validated(tmp_path):
         load_config(ExperimentConfig, None, ["data.synth_seed=5", "data.extra_train_worlds=[5]"])
 
 
-def test_empty_list_keeps_the_shipped_completion_train_hash():
-    """configs/completion_default.yaml's settings on the default world's train frames (named by hand from the
-    preset) are those the shipped checkpoint recorded: the empty key adds nothing."""
+def test_the_shipped_completion_unit_is_its_configs():
+    """configs/completion_default.yaml's settings on the default world's train frames and those of its extra
+    worlds (all named by hand from the presets, in the order world_train_frames gives them) are those the shipped
+    checkpoint recorded, as are the worlds it trained on: the config's command reproduces the shipped file."""
     cfg = load_config(ExperimentConfig, REPO / "configs" / "completion_default.yaml")
-    p = get_preset(cfg.data.synth_preset)
+    p, tw = get_preset(cfg.data.synth_preset), get_preset("trainworld")
     frames = [DepthFrame(f"{drive_name(d)}/{k:010d}", Path("s"), None, Path("r")) for d in range(p.train_drives)
               for k in range(p.gt_window, p.gt_window + p.frames_per_drive)]
+    extra = [DepthFrame(f"trainworld-seed{s}/{drive_name(d)}/{k:010d}", Path("s"), None, Path("r"))
+             for s in cfg.data.extra_train_worlds for d in range(tw.train_drives)
+             for k in range(tw.gt_window, tw.gt_window + tw.frames_per_drive)]
+    assert len(extra) == 600
     train, _ = KittiFrames().split(frames, cfg.completion)
-    settings = training_settings(cfg.completion, cfg.run.seed, [f.name for f in join_frames(train, [])])
+    settings = training_settings(cfg.completion, cfg.run.seed, [f.name for f in join_frames(train, extra)])
     meta = load_checkpoint(REPO / "pipeline" / "weights" / "completion_default.pt")["meta"]
     assert settings == meta["train_settings"] and training_hash(settings) == meta["train_hash"]
+    assert meta["train_worlds"] == [{"preset": "default", "seed": 0}, {"preset": "trainworld", "seed": 100},
+                                    {"preset": "trainworld", "seed": 101}]
 
 
 # ----------------------------------------------------------------------------------------- joining frames
