@@ -5,11 +5,11 @@ Point sources (``source``):
 - ``sparse``: the LiDAR scan, projected into image_2 with :func:`pipeline.kitti.geometry.project_velo`; a point
   belongs to a box when its rounded pixel (u, v) satisfies ``x1 <= u < x2`` and ``y1 <= v < y2`` (F-PointNet's
   half-open rule, on integer pixel centres). Intensity is the scan's reflectance.
-- ``dense``, ``dense_pp``, ``pseudo``: a depth map (H, W) float32 [m] for image_2 (DenseLiDAR output, with
-  post-processing, or the IP-Basic pseudo depth); every pixel with depth > ``min_depth`` inside the box is
+- ``dense``, ``dense_pp``, ``pseudo``, ``dcu``: a depth map (H, W) float32 [m] for image_2 (DenseLiDAR output,
+  with post-processing, the IP-Basic pseudo depth, or the single-DCU baseline's output); every pixel with depth > ``min_depth`` inside the box is
   back-projected through P2 with :func:`pipeline.kitti.geometry.image_to_rect`. These points carry
   intensity 0 (``DENSE_INTENSITY``): no reflectance exists for them, and 0 adds no made-up signal. Real returns
-  can read 0 too, so intensity does not mark a point's origin; ``from_sparse`` does. The three names differ only
+  can read 0 too, so intensity does not mark a point's origin; ``from_sparse`` does. The four names differ only
   in which map the caller passes.
 
 Policies (``policy``): ``pure`` uses the source alone; ``sparse_fill`` is the paper's rule for a depth-map
@@ -40,8 +40,8 @@ from pipeline.kitti.calib import Calib
 from pipeline.kitti.files import Labels, RgbDetections
 from pipeline.kitti.geometry import image_to_rect, points_in_boxes, project_velo, velo_to_rect
 
-SOURCES: tuple[str, ...] = ("sparse", "dense", "dense_pp", "pseudo")
-DEPTH_SOURCES: tuple[str, ...] = ("dense", "dense_pp", "pseudo")
+SOURCES: tuple[str, ...] = ("sparse", "dense", "dense_pp", "pseudo", "dcu")
+DEPTH_SOURCES: tuple[str, ...] = ("dense", "dense_pp", "pseudo", "dcu")
 POLICIES: tuple[str, ...] = ("pure", "sparse_fill")
 DENSE_INTENSITY = 0.0
 """Intensity given to points back-projected from a depth map."""

@@ -56,6 +56,9 @@ class CompletionConfig:
     # torchrun job, where cuda / auto give each rank cuda:<LOCAL_RANK> (pipeline.torchutil.rank_device)
     device: str = "auto"
     weights: Optional[str] = None
+    # the single-DCU baseline (all three designs off; `run ablation --variants baseline`) whose prediction is the
+    # `dcu` input of `run detection` and mode `rgbd_dcu` of `run slam` (default: the shipped completion_dcu.pt)
+    dcu_weights: Optional[str] = None
     pp_mode: Literal["dynamic", "global", "none"] = "dynamic"
     pp_threshold_m: float = field(default=1.0, metadata={"gt": 0})
     # the physical floor of a prediction [m]: nothing nearer than the LiDAR's minimum range can be measured
@@ -78,7 +81,7 @@ class CompletionConfig:
 #                        the total); the training stage adds it back (COMPLETION_STAGE_KEYS) so that it reruns
 #   loader_workers    -- how many processes read the crops; crops and flips are seeded per frame and epoch
 #   device            -- where the same arithmetic runs (cpu / which GPU)
-#   weights           -- the checkpoint used at inference, not made by training
+#   weights, dcu_weights -- the checkpoints used at inference, not made by training
 #   pp_mode, pp_threshold_m -- post-processing of predictions, applied after the network
 #   min_depth_m       -- the floor predictions are clipped to at inference (recorded in the checkpoint)
 #   holdout_eval_frames -- how many held-out frames the learning curve is measured on (logging only)

@@ -24,7 +24,7 @@ from typing import Literal, Optional
 
 from pipeline.errors import ConfigError
 
-DETECTION_INPUTS = ("sparse", "dense", "dense_pp", "pseudo")
+DETECTION_INPUTS = ("sparse", "dense", "dense_pp", "pseudo", "dcu")
 
 
 @dataclass(frozen=True)

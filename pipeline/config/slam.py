@@ -7,9 +7,10 @@ from typing import Optional
 
 from pipeline.errors import ConfigError
 
-SLAM_MODES = ("mono", "stereo", "rgbd_sparse", "rgbd_pseudo", "rgbd_dense", "rgbd_dense_pp")
+SLAM_MODES = ("mono", "stereo", "rgbd_sparse", "rgbd_pseudo", "rgbd_dense", "rgbd_dense_pp", "rgbd_dcu")
 """Every mode ``pipeline run slam`` knows: ORB-SLAM's monocular and stereo modes, and its RGB-D mode fed with
-the camera-2 depth of one source (sparse LiDAR, IP-Basic pseudo depth, DenseLiDAR before / after PP)."""
+the camera-2 depth of one source (sparse LiDAR, IP-Basic pseudo depth, DenseLiDAR before / after PP, the
+single-DCU baseline)."""
 
 DEFAULT_MODES = ("mono", "stereo", "rgbd_sparse", "rgbd_dense", "rgbd_dense_pp")
 """The paper's Table 6 rows that this project can run (DeepLiDAR's depth is not part of it)."""

@@ -29,7 +29,7 @@ import argparse
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -96,11 +96,39 @@ def world_train_frames(src: DataSource) -> list:
 
 
 # ----------------------------------------------------------------------------------------- training
-def run_train(args: argparse.Namespace) -> int:
+def completion_training(ccfg, src: DataSource, out: Path, seed: int, stage_name: str,
+                        progress: Callable[[str], None] = print):
+    """The cached training of the unit ``ccfg`` (a :class:`CompletionConfig`) on ``src``'s train split and the
+    train frames of its extra train worlds, into ``out``: returns ``(stage, work)`` for
+    :func:`pipeline.stages.run_stage` (a finished training with the same settings and data is reused, a killed
+    one resumes from ``last.pt``). ``train completion`` and ``run ablation`` train through it."""
     from pipeline.completion.train import train_completion
     from pipeline.config.completion import COMPLETION_STAGE_KEYS
     from pipeline.kitti.layouts import DepthCompletionLayout
-    from pipeline.stages import Stage, run_stage, setup_run_log
+    from pipeline.stages import Stage
+
+    frames = DepthCompletionLayout(src.root).frames("train")
+    extra_frames = world_train_frames(src)
+    # only the settings that shape the weights (and epochs): another device or PP setting reuses the run
+    worlds = src.extra_worlds_record()
+    stage = Stage(stage_name, out, ccfg, COMPLETION_STAGE_KEYS,
+                  inputs=[src.root / "train", *(w.root / "train" for w in src.train_worlds)],
+                  extra={"seed": seed, **worlds})
+
+    def work(out_dir: Path) -> dict:
+        res = train_completion(frames, ccfg, out_dir, seed=seed, data_label=src.train_label,
+                               progress=lambda m: progress(m), extra_frames=extra_frames,
+                               data_worlds=src.trained_worlds_json())
+        return {"weights": str(res.weights), "final_loss": res.final_loss, "parameters": res.parameters,
+                "seconds": res.seconds, "frames": len(frames) + len(extra_frames), "data": src.train_label,
+                "train_hash": res.train_hash, **worlds}
+
+    return stage, work
+
+
+def run_train(args: argparse.Namespace) -> int:
+    from pipeline.stages import is_finished, run_stage, setup_run_log
+    from pipeline.torchutil import dist_env
 
     cfg = experiment_config(args)
     seed = cfg.run.seed if args.seed is None else args.seed
@@ -108,26 +136,9 @@ def run_train(args: argparse.Namespace) -> int:
     out = args.out / "completion" / "train" / name
     log_path = setup_run_log(out)
     src = train_data_for(args, cfg)
-    frames = DepthCompletionLayout(src.root).frames("train")
-    extra_frames = world_train_frames(src)
     print(f"data: {src.train_label}", flush=True)
-    # only the settings that shape the weights (and epochs): another device or PP setting reuses the run
-    worlds = src.extra_worlds_record()
-    stage = Stage("train-completion", out, cfg.completion, COMPLETION_STAGE_KEYS,
-                  inputs=[src.root / "train", *(w.root / "train" for w in src.train_worlds)],
-                  extra={"seed": seed, **worlds})
-
-    def work(out_dir: Path) -> dict:
-        res = train_completion(frames, cfg.completion, out_dir, seed=seed, data_label=src.train_label,
-                               progress=lambda m: print(m, flush=True), extra_frames=extra_frames,
-                               data_worlds=src.trained_worlds_json())
-        return {"weights": str(res.weights), "final_loss": res.final_loss, "parameters": res.parameters,
-                "seconds": res.seconds, "frames": len(frames) + len(extra_frames), "data": src.train_label,
-                "train_hash": res.train_hash, **worlds}
-
-    from pipeline.stages import is_finished
-    from pipeline.torchutil import dist_env
-
+    stage, work = completion_training(cfg.completion, src, out, seed, "train-completion",
+                                      progress=lambda m: print(m, flush=True))
     if not dist_env().is_main:  # under torchrun: rank 0 owns the manifest, the others only train
         if not is_finished(stage):
             work(out)

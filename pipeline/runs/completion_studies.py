@@ -7,7 +7,9 @@
   dynamic rule, on the predictions of ``pipeline run completion`` (run first);
 - ``pipeline run sparsity``: 64, 32, 16 lines (range-view subsampling) through the same model;
 - ``pipeline run ablation``: baseline, +rectification, +structural loss, +residual, each trained with the
-  same budget (the config's ``completion`` section) and scored on the val split.
+  same budget and data as ``train completion`` (the config's ``completion`` section, the train split and
+  ``data.extra_train_worlds``) and scored on the val split; ``--variants baseline`` trains and scores only the
+  single-DCU baseline (its ``model.pt`` is the ``dcu`` input of ``run detection`` and ``run slam``).
 
 Each writes ``<out>/completion/<study>/summary.json`` and ``summary.md`` (with the paper's KITTI numbers
 beside, labelled as such).
@@ -18,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 from dataclasses import replace
-from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +28,15 @@ from pipeline.errors import DataError
 from pipeline.fsutil import write_text_atomic
 from pipeline.report import markdown_table
 from pipeline.runs.common import add_run_args
-from pipeline.runs.completion import PredictJob, data_for, experiment_config, frame_items, prediction_stage
+from pipeline.runs.completion import (
+    PredictJob,
+    completion_training,
+    data_for,
+    experiment_config,
+    frame_items,
+    prediction_stage,
+    train_data_for,
+)
 from pipeline.runs.depth_maps import completion_weights
 from pipeline.stages import positive_int
 
@@ -55,6 +64,12 @@ def register(groups) -> None:
         add_run_args(p, per_frame=False)
         p.add_argument("--split", default="val", help="split (default val)")
         p.add_argument("--max-frames", type=positive_int, default=None, help="only the first N frames")
+        if name == "ablation":
+            p.add_argument("--variants", type=ablation_variants, default=tuple(n for n, _ in ABLATION),
+                           metavar="LIST", help="comma-separated variants among baseline, +rectification, "
+                           "+structural, +residual (the leading + may be left out; default: all four)")
+            p.add_argument("--workers", type=positive_int, default=1,
+                           help="worker processes rendering the embedded worlds the training needs (default 1)")
         if name in ("sparsity", "postprocess-sweep"):
             p.add_argument("--weights", type=Path, default=None,
                            help="checkpoint (default: completion.weights, else the shipped weights)")
@@ -207,37 +222,39 @@ def run_sparsity(args: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------------------------------- Table 3
-def _train_variant(frames, ccfg, seed: int, label: str, name: str, out: Path) -> dict:
-    """Train one ablation variant into ``out`` (its last.pt is resumed only under the same training settings)."""
-    from pipeline.completion.train import train_completion
-
-    res = train_completion(frames, ccfg, out, seed=seed, data_label=label,
-                           progress=lambda msg: print(f"[{name}] {msg}", flush=True))
-    return {"weights": str(res.weights), "final_loss": res.final_loss, "train_hash": res.train_hash}
+def ablation_variants(text: str) -> tuple[str, ...]:
+    """``"baseline,+residual"`` -> the variants' names in :data:`ABLATION`'s order (a leading ``+`` optional)."""
+    known = {n.lstrip("+"): n for n, _ in ABLATION}
+    asked = [s.strip().lstrip("+") for s in text.split(",") if s.strip()]
+    bad = [s for s in asked if s not in known]
+    if bad or not asked:
+        raise argparse.ArgumentTypeError(f"variants must be some of {', '.join(n for n, _ in ABLATION)}; "
+                                         f"got {text!r}")
+    return tuple(n for n, _ in ABLATION if n.lstrip("+") in asked)
 
 
 def run_ablation(args: argparse.Namespace) -> int:
     from pipeline.completion.dataset import load_frame
     from pipeline.completion.infer import Completer
     from pipeline.completion.rectify import gt_plus, rectify
-    from pipeline.config.completion import COMPLETION_STAGE_KEYS
     from pipeline.eval.depth import depth_errors, rmse_edge, rmse_gt_plus
-    from pipeline.kitti.layouts import DepthCompletionLayout
-    from pipeline.stages import Stage, run_stage
+    from pipeline.stages import run_stage
 
     cfg = experiment_config(args)
     src = data_for(args, cfg)
-    train_frames = DepthCompletionLayout(src.root).frames("train")
+    train_src = train_data_for(args, cfg)
     items = frame_items(src.root, args.split)[: args.max_frames]
     base = args.out / "completion" / "ablation"
-    results = {}
+    results, train_frames = {}, 0
     for name, switches in ABLATION:
+        if name not in args.variants:
+            continue
         ccfg = replace(cfg.completion, **switches)
         out = base / name.lstrip("+")
-        # the training rule of `train completion`: only the settings that shape the weights (and epochs) count
-        stage = Stage(f"ablation {name}", out, ccfg, COMPLETION_STAGE_KEYS, inputs=[src.root / "train"],
-                      extra={"seed": cfg.run.seed})
-        run_stage(stage, partial(_train_variant, train_frames, ccfg, cfg.run.seed, src.label, name))
+        # the training of `train completion` (same frames, same rule of what makes a finished run reusable)
+        stage, work = completion_training(ccfg, train_src, out, cfg.run.seed, f"ablation {name}",
+                                          progress=lambda msg, name=name: print(f"[{name}] {msg}", flush=True))
+        train_frames = run_stage(stage, work)["results"]["frames"]
         comp = Completer.from_checkpoint(out / "model.pt", device=cfg.completion.device)
         rows = []
         for _, f in items:
@@ -248,14 +265,15 @@ def run_ablation(args: argparse.Namespace) -> int:
                          rmse_edge(res.dense, gtp, res.inputs.pseudo_gt)))
         m = 1e3 * np.nanmean(np.array(rows), axis=0)
         results[name] = {"rmse_mm": float(m[0]), "rmse_gt_plus_mm": float(m[1]), "rmse_edge_mm": float(m[2])}
-    summary = {"data": src.label, "split": args.split, "frames": len(items), "budget": {
-        "epochs": cfg.completion.epochs, "width": cfg.completion.width, "train_frames": len(train_frames)},
-        "variants": results}
+    summary = {"data": src.label, "train_data": train_src.train_label, "split": args.split, "frames": len(items),
+               "budget": {"epochs": cfg.completion.epochs, "width": cfg.completion.width,
+                          "train_frames": train_frames},
+               "variants": results}
     table = markdown_table(["variant", "RMSE mm", "RMSE_GT+ mm", "RMSE_Edge mm", "paper (KITTI val)"],
                            [[n, f"{v['rmse_mm']:.1f}", f"{v['rmse_gt_plus_mm']:.1f}", f"{v['rmse_edge_mm']:.1f}",
                              " / ".join(str(x) for x in PAPER_ABLATION[n])] for n, v in results.items()])
-    md = (f"# Ablation (paper Table 3)\n\nData: {src.label}; every variant trained with the same budget "
-          f"({cfg.completion.epochs} epochs, width {cfg.completion.width}). The paper's column is its KITTI val "
-          "result.\n\n" + table + "\n")
+    md = (f"# Ablation (paper Table 3)\n\nData: {src.label}; every variant trained on {train_src.train_label} "
+          f"({train_frames} frames) with the same budget ({cfg.completion.epochs} epochs, width "
+          f"{cfg.completion.width}). The paper's column is its KITTI val result.\n\n" + table + "\n")
     _write(base, summary, md)
     return 0

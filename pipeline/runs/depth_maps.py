@@ -1,21 +1,25 @@
-"""Depth maps for the downstream consumers, made in one place: sparse, pseudo, dense and dense + PP.
+"""Depth maps for the downstream consumers, made in one place: sparse, pseudo, dense, dense + PP and dcu.
 
 Detection (object frames) and SLAM (odometry frames) both need, per frame of camera 2, the sparse depth of the
-scan, IP-Basic's pseudo depth and DenseLiDAR's prediction without / with post-processing. This module makes them
-once, as KITTI depth PNGs (metres x 256), through :class:`pipeline.stages.FrameStage` caches. The maps come in
-three groups, each its own stage and folder below the caller's root:
+scan, IP-Basic's pseudo depth, DenseLiDAR's prediction without / with post-processing and, as a baseline, the
+single DCU's prediction. This module makes them once, as KITTI depth PNGs (metres x 256), through
+:class:`pipeline.stages.FrameStage` caches. The maps come in four groups, each its own stage and folder below
+the caller's root:
 
 - ``sparse/sparse/<key>.png``: the scan projected into camera 2 (nearest return per pixel);
 - ``pseudo/pseudo/<key>.png``: the pseudo depth of that sparse depth;
 - ``completion/{dense,dense_pp}/<key>.png``: the DenseLiDAR unit's prediction and its post-processed version
-  (one network pass gives both; the stage's identity holds the weights' sha256 and the PP settings).
+  (one network pass gives both; the stage's identity holds the weights' sha256 and the PP settings);
+- ``dcu/dcu/<key>.png``: the single-DCU baseline's prediction (all three of DenseLiDAR's designs off: raw sparse
+  depth in, depth out, no post-processing), from its own checkpoint.
 
 Each group's identity also holds the data root and the code version; each frame's record the fingerprint of
 the files it read (scan, calibration, and the image for the network), so another tree, a re-rendered world or
 other weights never reuse a map.
 
 The completion checkpoint is chosen by :func:`completion_weights`: ``--weights`` of the command, else the
-config's ``completion.weights``, else the shipped ``pipeline/weights/completion_default.pt``.
+config's ``completion.weights``, else the shipped ``pipeline/weights/completion_default.pt``; the baseline's by
+:func:`dcu_weights` (``completion.dcu_weights``, else the shipped ``pipeline/weights/completion_dcu.pt``).
 """
 
 from __future__ import annotations
@@ -30,11 +34,15 @@ from pipeline.config.completion import CompletionConfig
 from pipeline.errors import DataError
 from pipeline.stages import FrameStage, Shard
 
-DEPTH_KINDS = ("sparse", "pseudo", "dense", "dense_pp")
-NETWORK_KINDS = ("dense", "dense_pp")
-GROUPS = {"sparse": ("sparse",), "pseudo": ("pseudo",), "completion": NETWORK_KINDS}
+DEPTH_KINDS = ("sparse", "pseudo", "dense", "dense_pp", "dcu")
+COMPLETION_KINDS = ("dense", "dense_pp")
+"""The kinds made by the DenseLiDAR unit."""
+NETWORK_KINDS = (*COMPLETION_KINDS, "dcu")
+"""The kinds made by a network (the DenseLiDAR unit or the single-DCU baseline)."""
+GROUPS = {"sparse": ("sparse",), "pseudo": ("pseudo",), "completion": COMPLETION_KINDS, "dcu": ("dcu",)}
 GROUP_OF = {k: g for g, kinds in GROUPS.items() for k in kinds}
 SHIPPED_COMPLETION_WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "completion_default.pt"
+SHIPPED_DCU_WEIGHTS = SHIPPED_COMPLETION_WEIGHTS.with_name("completion_dcu.pt")
 
 
 def completion_weights(cfg: CompletionConfig, override: Optional[Path] = None, *, must_exist: bool = True) -> Path:
@@ -50,6 +58,27 @@ def completion_weights(cfg: CompletionConfig, override: Optional[Path] = None, *
         raise DataError("completion weights not found (train with `pipeline train completion` and pass --weights or "
                         "set completion.weights)", path)
     return path
+
+
+def dcu_weights(cfg: CompletionConfig, *, must_exist: bool = True) -> Path:
+    """The single-DCU baseline's checkpoint: ``cfg.dcu_weights``, else the shipped one; DataError naming it when
+    it does not exist (and ``must_exist``)."""
+    path = Path(cfg.dcu_weights) if cfg.dcu_weights else SHIPPED_DCU_WEIGHTS
+    if must_exist and not path.is_file():
+        raise DataError("single-DCU baseline weights not found (train them with `pipeline run ablation --variants "
+                        "baseline` and set completion.dcu_weights)", path)
+    return path
+
+
+def network_weights(kind: str, cfg: CompletionConfig, override: Optional[Path] = None, *,
+                    must_exist: bool = True) -> Path:
+    """The checkpoint whose predictions are the maps of ``kind`` (one of :data:`NETWORK_KINDS`): the DenseLiDAR
+    unit for ``dense`` / ``dense_pp`` (``override``: a command's ``--weights``), the baseline for ``dcu``."""
+    if kind == "dcu":
+        return dcu_weights(cfg, must_exist=must_exist)
+    if kind in COMPLETION_KINDS:
+        return completion_weights(cfg, override, must_exist=must_exist)
+    raise ValueError(f"{kind!r} is not made by a network; those are {list(NETWORK_KINDS)}")
 
 
 # ----------------------------------------------------------------------------------------- one frame
@@ -100,7 +129,7 @@ class DepthMapJob:
 
     def inputs(self, item: DepthItem) -> list[Path]:
         files = [Path(item.scan), Path(item.calib)]
-        return files + [Path(item.image)] if self.group == "completion" else files
+        return files + [Path(item.image)] if self.group in ("completion", "dcu") else files
 
     def outputs(self, item: DepthItem) -> list[Path]:
         return [self.path(k, item.key) for k in GROUPS[self.group]]
@@ -117,6 +146,12 @@ class DepthMapJob:
             res = cached_completer(self.weights, "torch", self.device)(rgb, sparse_depth(item, rgb.shape[:2]),
                                                        pp_threshold=pp_threshold(self.pp_mode, self.pp_threshold_m))
             maps = {"dense": res.dense, "dense_pp": res.dense_pp}
+        elif self.group == "dcu":
+            from pipeline.completion.backends import cached_completer
+
+            rgb = read_image(item.image)
+            maps = {"dcu": cached_completer(self.weights, "torch", self.device)(rgb, sparse_depth(item, rgb.shape[:2]),
+                                                                          pp_threshold=None).dense}
         elif self.group == "pseudo":
             from pipeline.completion.pseudo_depth import pseudo_depth
 
@@ -159,6 +194,10 @@ def depth_map_stage(group: str, root: Path, data_root: Path, cfg: CompletionConf
         job = DepthMapJob(str(root), group, str(w), cfg.device, cfg.pp_mode, cfg.pp_threshold_m)
         settings = {"device": cfg.device, "pp": [cfg.pp_mode, cfg.pp_threshold_m]}
         return FrameStage(f"depth-{group}", job.stage_dir, data_root, weights=[w], settings=settings), job
+    if group == "dcu":
+        w = dcu_weights(cfg)
+        job = DepthMapJob(str(root), group, str(w), cfg.device)
+        return FrameStage(f"depth-{group}", job.stage_dir, data_root, weights=[w], settings={"device": cfg.device}), job
     job = DepthMapJob(str(root), group)
     return FrameStage(f"depth-{group}", job.stage_dir, data_root), job
 
@@ -186,5 +225,6 @@ def ensure_depth_maps(items: Sequence[DepthItem], kinds: Sequence[str], root: Pa
     return DepthMaps(Path(root), complete, density)
 
 
-__all__ = ["DEPTH_KINDS", "NETWORK_KINDS", "DepthItem", "DepthMapJob", "DepthMaps", "completion_weights",
-           "depth_map_stage", "ensure_depth_maps", "map_folder", "sparse_depth"]
+__all__ = ["COMPLETION_KINDS", "DEPTH_KINDS", "NETWORK_KINDS", "DepthItem", "DepthMapJob", "DepthMaps",
+           "completion_weights", "dcu_weights", "depth_map_stage", "ensure_depth_maps", "map_folder",
+           "network_weights", "sparse_depth"]

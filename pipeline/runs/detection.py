@@ -2,7 +2,7 @@
 
 The paper's section VI-B as commands, on a KITTI object tree (default: the embedded synthetic world):
 
-- ``train detection --input sparse|dense|dense_pp|pseudo``: frustums of the ``train`` split's ground-truth 2D
+- ``train detection --input sparse|dense|dense_pp|pseudo|dcu``: frustums of the ``train`` split's ground-truth 2D
   boxes (jittered, ``detection.augment_per_box`` per box), F-PointNet v1 trained on them; the model is written to
   ``<out>/detection/weights/<input>.pt`` (training state and ``last.pt`` in ``<out>/detection/train/<input>/``).
   On the embedded world, ``data.extra_train_worlds`` adds the train frames of those ``trainworld`` renders (their
@@ -15,11 +15,13 @@ The paper's section VI-B as commands, on a KITTI object tree (default: the embed
   numbers beside) and bird's-eye figures.
 
 Inputs: ``sparse`` is the LiDAR scan; ``dense`` and ``dense_pp`` are DenseLiDAR's depth without / with
-post-processing, ``pseudo`` the IP-Basic pseudo depth, all for image_2, computed from the scan's sparse depth
-and the left image by :class:`pipeline.completion.infer.Completer` (``completion.weights``, default the shipped
+post-processing, ``pseudo`` the IP-Basic pseudo depth, ``dcu`` the single-DCU baseline's depth (all three of
+DenseLiDAR's designs off; ``completion.dcu_weights``, default the shipped ``pipeline/weights/completion_dcu.pt``),
+all for image_2, computed from the scan's sparse depth and the left image by
+:class:`pipeline.completion.infer.Completer` (``completion.weights``, default the shipped
 ``pipeline/weights/completion_default.pt``). Depth maps are made by :mod:`pipeline.runs.depth_maps` and cached
 per frame as KITTI depth PNGs in ``<out>/detection/depth/<group>/<kind>/<id>.png`` (``pseudo/pseudo``,
-``completion/dense``, ``completion/dense_pp``). Depth inputs take their points with ``detection.dense_policy``
+``completion/dense``, ``completion/dense_pp``, ``dcu/dcu``). Depth inputs take their points with ``detection.dense_policy``
 (default the paper's: the scan's points first, filled up to N with depth-map points).
 
 Stages: depth maps and frustums (``<out>/detection/frustums/<split>/<input>/``, one ``.npz`` per frame, then one
@@ -63,9 +65,9 @@ from pipeline.runs.depth_maps import (
     NETWORK_KINDS,
     DepthItem,
     DepthMaps,
-    completion_weights,
     ensure_depth_maps,
     map_folder,
+    network_weights,
 )
 from pipeline.runs.detection_figures import write_figures
 from pipeline.runs.detection_report import CLASSES, DetectionSummary, ap_block, markdown_summary
@@ -84,7 +86,7 @@ DEFAULT_N_STUDY_DIR = WEIGHTS_ROOT / "detection_n1024"
 # ----------------------------------------------------------------------------------------- CLI
 def register(groups) -> None:
     t = groups["train"].add_parser(
-        "detection", help="train F-PointNet v1 on frustums of one input (sparse, dense, dense_pp, pseudo)",
+        "detection", help="train F-PointNet v1 on frustums of one input (sparse, dense, dense_pp, pseudo, dcu)",
         description="Train F-PointNet v1 on frustums of the train split's ground-truth boxes for one input; "
         "writes <out>/detection/weights/<input>.pt.")
     add_run_args(t, per_frame=False)  # training is not per-frame work: no --shard
@@ -104,7 +106,7 @@ def register(groups) -> None:
     add_run_args(r)
     r.add_argument("--split", default="val", help="object split (default val)")
     r.add_argument("--inputs", default=None, metavar="LIST",
-                   help="comma-separated inputs among sparse,dense,dense_pp,pseudo (default: detection.inputs)")
+                   help="comma-separated inputs among sparse,dense,dense_pp,pseudo,dcu (default: detection.inputs)")
     r.add_argument("--detections", type=Path, default=None, metavar="FILE",
                    help="2D detections in F-PointNet's format (default <object>/rgb_detections/"
                    "rgb_detection_<split>.txt)")
@@ -446,8 +448,8 @@ def train_input(name: str, cfg: ExperimentConfig, src: DataSource, out: Path, *,
              "train_seed": seed, **worlds}
     if src.world is not None:
         extra["train_worlds"] = src.trained_worlds_json()
-    if source in NETWORK_KINDS:  # which completion model made the training depth maps
-        w = completion_weights(cfg.completion)
+    if source in NETWORK_KINDS:  # which network made the training depth maps
+        w = network_weights(source, cfg.completion)
         extra["completion_weights"] = {"path": str(w), "sha256": hashlib.sha256(w.read_bytes()).hexdigest()}
 
     def work(d: Path) -> dict:
@@ -822,8 +824,8 @@ def used_checkpoints(cfg: ExperimentConfig, inputs: Sequence[str], weights_dir: 
                      train_first: bool, out: Path) -> list[tuple[Path, dict]]:
     """(path, meta) of the checkpoints a ``run detection`` of ``inputs`` on the embedded world scores with: every
     detector (with ``train_first`` the ones it is about to train, as a meta naming the worlds of the config they
-    will train on: the embedded world and ``data.extra_train_worlds``) and the completion unit when an input's
-    depth maps need it. Nothing is rendered."""
+    will train on: the embedded world and ``data.extra_train_worlds``) and each completion unit (DenseLiDAR, the
+    single DCU) whose depth maps an input needs. Nothing is rendered."""
     from detection.train import read_checkpoint
     from pipeline.torchutil import load_checkpoint
 
@@ -837,9 +839,8 @@ def used_checkpoints(cfg: ExperimentConfig, inputs: Sequence[str], weights_dir: 
         wdir = Path(weights_dir) if weights_dir is not None else (
             Path(dc.weights_dir) if dc.weights_dir else DEFAULT_WEIGHTS_DIR)
         found += [(p, read_checkpoint(p)["meta"]) for n in inputs for p in detector_files(n, wdir, dc)]
-    if any(input_source(n, dc)[0] in NETWORK_KINDS for n in inputs):
-        w = completion_weights(cfg.completion)
-        found.append((w, load_checkpoint(w)["meta"]))
+    units = {network_weights(s, cfg.completion) for s in (input_source(n, dc)[0] for n in inputs) if s in NETWORK_KINDS}
+    found += [(w, load_checkpoint(w)["meta"]) for w in sorted(units)]
     return found
 
 

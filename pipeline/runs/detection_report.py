@@ -18,7 +18,7 @@ DIFFS = ("Eas.", "Mod.", "Har.")
 METRIC_KEYS = ("3d", "bev", "2d")
 """AP metrics of a summary, in ``summary.json``'s order."""
 INPUT_LABELS = {"sparse": "Sparse LiDAR", "dense": "DenseLiDAR (w/o PP)", "dense_pp": "DenseLiDAR (w PP)",
-                "pseudo": "Pseudo depth (IP-Basic)"}
+                "pseudo": "Pseudo depth (IP-Basic)", "dcu": "Single DCU (baseline: designs off)"}
 PAPER_TABLE5 = {
     # The paper's Table 5: F-PointNet AP_3D (R40, %) on KITTI val; (easy, moderate, hard) per class.
     "Sparse LiDAR": {"Car": (83.83, 71.17, 63.28), "Pedestrian": (64.93, 55.61, 49.14),
@@ -30,7 +30,7 @@ PAPER_TABLE5 = {
     "DenseLiDAR (w PP)": {"Car": (85.52, 72.33, 64.39), "Pedestrian": (69.88, 60.88, 52.36),
                           "Cyclist": (83.70, 60.16, 56.02)},
 }
-PAPER_ROW = {"sparse": "Sparse LiDAR", "dense": "DenseLiDAR (w/o PP)", "dense_pp": "DenseLiDAR (w PP)"}
+PAPER_ROW = {"sparse": "Sparse LiDAR", "dense": "DenseLiDAR (w/o PP)", "dense_pp": "DenseLiDAR (w PP)", "dcu": "DCU"}
 
 Triple = tuple[Optional[float], Optional[float], Optional[float]]
 """(easy, moderate, hard) AP [%]; None where undefined."""

@@ -6,7 +6,8 @@ For ``--seq XX`` of an odometry tree (default: the embedded synthetic world), wi
    resumes), by :mod:`pipeline.runs.depth_maps` (the maps detection uses too, cached in ``O/depth/``):
    ``sparse`` (the Velodyne scan projected into camera 2, nearest return per pixel), ``pseudo`` (IP-Basic
    pseudo depth of the sparse map), ``dense`` (the DenseLiDAR unit, ``--weights``), ``dense_pp`` (the dense
-   map after post-processing against the pseudo depth, config ``completion.pp_mode``). Each source becomes an
+   map after post-processing against the pseudo depth, config ``completion.pp_mode``), ``dcu`` (the single-DCU
+   baseline, ``completion.dcu_weights``: DenseLiDAR's three designs off, no post-processing). Each source becomes an
    RGB-D export ``O/rgbd/<source>/`` (a cached stage; :mod:`slam.sequence`: 16-bit depth PNGs, TUM lists,
    ORB-SLAM settings). ``--depth SOURCE=DIR`` takes a folder of depth PNGs instead of computing that source.
 2. **Vocabulary**: ``--vocabulary FILE``, else config ``slam.vocabulary``, else ``$PYORBSLAM3_VOCAB``, else
@@ -55,7 +56,14 @@ from pipeline.config.slam import SLAM_MODES, SlamConfig
 from pipeline.errors import DataError
 from pipeline.fsutil import write_text_atomic
 from pipeline.runs.common import EMBEDDED, DataSource, add_run_args, resolve_data
-from pipeline.runs.depth_maps import DEPTH_KINDS, NETWORK_KINDS, DepthItem, completion_weights, ensure_depth_maps
+from pipeline.runs.depth_maps import (
+    COMPLETION_KINDS,
+    DEPTH_KINDS,
+    DepthItem,
+    completion_weights,
+    dcu_weights,
+    ensure_depth_maps,
+)
 from pipeline.runs.slam_figures import write_figures, write_sequences_figure
 from pipeline.runs.slam_report import (
     MODES,
@@ -102,7 +110,7 @@ def register(groups) -> None:
     p.add_argument("--settings", type=Path, default=None, metavar="FILE",
                    help="ORB-SLAM3 settings file instead of the one generated from calib.txt")
     p.add_argument("--depth", action="append", default=[], metavar="SOURCE=DIR",
-                   help="take depth source SOURCE (sparse, pseudo, dense, dense_pp) from a folder of KITTI depth "
+                   help="take depth source SOURCE (sparse, pseudo, dense, dense_pp, dcu) from a folder of KITTI depth "
                    "PNGs NNNNNN.png instead of computing it (repeatable)")
     p.add_argument("--max-frames", type=positive_int, default=None, help="only the first N frames (quick looks)")
     p.set_defaults(func=run)
@@ -516,8 +524,10 @@ def run_slam(src: DataSource, seq: str, cfg: ExperimentConfig, out: Path, weight
     computed = [s for s in sources if s not in given]
     if computed:
         _require_frames(inp.seq_dir / "velodyne", inp.frame_ids, ".bin", "velodyne scans")
-    if any(s in NETWORK_KINDS for s in computed):
+    if any(s in COMPLETION_KINDS for s in computed):
         weights = completion_weights(cfg.completion, weights)  # DataError naming the file when it is absent
+    if "dcu" in computed:
+        dcu_weights(cfg.completion)
     for name, folder in given.items():
         if name in sources:
             check_depth_folder(folder, inp.frame_ids, inp.width, inp.height)

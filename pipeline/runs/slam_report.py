@@ -40,6 +40,8 @@ MODES: dict[str, ModeSpec] = {
     "rgbd_pseudo": ModeSpec("rgbd_pseudo", "rgbd", "pseudo", "none", None, "+PseudoD (IP-Basic)"),
     "rgbd_dense": ModeSpec("rgbd_dense", "rgbd", "dense", "none", "+OursD(w/o PP)", "+OursD(w/o PP)"),
     "rgbd_dense_pp": ModeSpec("rgbd_dense_pp", "rgbd", "dense_pp", "none", "+OursD(w PP)", "+OursD(w PP)"),
+    # the single-DCU baseline (designs off): the paper's Table 6 has no DCU row (its DeepLiDAR row is another model)
+    "rgbd_dcu": ModeSpec("rgbd_dcu", "rgbd", "dcu", "none", None, "+DcuD (single-DCU baseline)"),
 }
 
 # The paper's Table 6: ORB-SLAM2 on real KITTI odometry 00-10, 25 runs each; (t_rel %, r_rel deg/100 m),

@@ -65,6 +65,28 @@ def test_studies_end_to_end(depth_tree, zero_residual, tmp_path):
     ab = json.loads((out / "completion" / "ablation" / "summary.json").read_text())["variants"]
     assert list(ab) == ["baseline", "+rectification", "+structural", "+residual"]
     assert all(np.isfinite(v["rmse_mm"]) for v in ab.values())
+    # --variants: only the single-DCU baseline (the dcu input's unit), its finished training reused as it is
+    base = out / "completion" / "ablation" / "baseline"
+    stamp = (base / "manifest.json").stat().st_mtime_ns
+    assert main(["run", "ablation", *common, "--variants", "baseline", "--set", "completion.width=0.05",
+                 "--set", "completion.epochs=1", "--set", "completion.crop_h=32", "--set", "completion.crop_w=64",
+                 "--set", "completion.top_crop=8", "--set", "completion.batch_size=2"]) == 0
+    only = json.loads((out / "completion" / "ablation" / "summary.json").read_text())["variants"]
+    assert only == {"baseline": ab["baseline"]} and (base / "manifest.json").stat().st_mtime_ns == stamp
+    meta = torch.load(base / "model.pt", weights_only=True)["meta"]
+    assert (meta["residual"], meta["rectification"], meta["depth_input"]) == (False, False, "sparse_mask")
+
+
+def test_ablation_variants_parse_and_refuse_unknown_names(capsys):
+    from pipeline.runs.completion_studies import ablation_variants
+
+    assert ablation_variants("+residual, baseline") == ("baseline", "+residual")  # the table's order
+    assert ablation_variants("structural") == ("+structural",)
+    with pytest.raises(SystemExit) as e:
+        main(["run", "ablation", "--variants", "baseline,dcu"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "--variants" in err and "dcu" in err and "Traceback" not in err
 
 
 def test_sparsity_reads_the_configured_weights(depth_tree, tmp_path, capsys):

@@ -281,3 +281,8 @@ def test_run_detection_worlds_refuses_seen_worlds_before_rendering(tmp_path, cap
         refuse_seen_worlds((9,), used)
     refuse_seen_worlds((9,), rdet.used_checkpoints(load_config(ExperimentConfig, None, [f"completion.weights={unit}"]),
                                                    ["sparse"], None, False, tmp_path))
+    # the single-DCU baseline counts for the dcu input, and only for it
+    dcu_cfg = load_config(ExperimentConfig, None, [f"completion.dcu_weights={unit}"])
+    with pytest.raises(DataError, match="trainworld-seed9"):
+        refuse_seen_worlds((9,), rdet.used_checkpoints(dcu_cfg, ["dcu"], None, True, tmp_path))
+    refuse_seen_worlds((9,), rdet.used_checkpoints(dcu_cfg, ["dense"], None, True, tmp_path))

@@ -282,6 +282,34 @@ def test_unknown_mode_is_a_config_error(world, tmp_path, capsys):
     assert "slam.modes" in line and "rgbd_lidar" in line and "rgbd_dense_pp" in line
 
 
+def test_rgbd_dcu_feeds_the_single_dcu_baselines_depth(world, tmp_path, capsys):
+    import torch
+
+    from pipeline.completion.model import BASELINE_SWITCHES, DCU
+    from pipeline.torchutil import save_checkpoint
+
+    out = tmp_path / "res"
+    missing = tmp_path / "no_dcu.pt"
+    assert main(slam_args(world, out, "--modes", "rgbd_dcu", "--set", f"completion.dcu_weights={missing}")) == 2
+    assert str(missing) in one_error_line(capsys) and not (out / "slam" / "00" / "rgbd").exists()
+    base = DCU(width=0.05, residual=BASELINE_SWITCHES.residual, depth_input=BASELINE_SWITCHES.depth_input)
+    torch.nn.init.zeros_(base.head.weight)
+    torch.nn.init.constant_(base.head.bias, 7.25)  # the baseline predicts 7.25 m everywhere
+    weights = tmp_path / "dcu.pt"
+    save_checkpoint(weights, base, {**base.hparams, "rectification": False, "rectify_threshold_m": 1.0})
+    assert main(slam_args(world, out, "--modes", "rgbd_dense,rgbd_dcu", "--runs", "1",
+                          "--set", f"completion.dcu_weights={weights}", "--set", "slam.max_lost_frac=1.0")) == 0
+    rgbd = out / "slam" / "00" / "rgbd"
+    assert np.all(read_depth_png(rgbd / "dcu" / "depth_2" / "000005.png") == 7.25)
+    # the DenseLiDAR unit's map (its pseudo depth): the wall, about 7.7 m away, not the baseline's constant
+    dense = read_depth_png(rgbd / "dense" / "depth_2" / "000005.png")
+    truth = read_depth_png(world["seq"] / "depth_2" / "000005.png")
+    assert abs(np.median(dense) - np.median(truth[truth > 0])) < 0.1 and (dense == 7.25).mean() < 0.01
+    summary = json.loads((out / "slam" / "00" / "summary.json").read_text())
+    assert list(summary["modes"]) == ["rgbd_dense", "rgbd_dcu"]
+    assert "| +DcuD (single-DCU baseline) |" in (out / "slam" / "00" / "summary.md").read_text()
+
+
 def test_pace_factor_feeds_frames_slower(world, tmp_path):
     out = tmp_path / "res"
     assert main(slam_args(world, out, "--modes", "stereo", "--runs", "1", "--set", "slam.pace=true",
