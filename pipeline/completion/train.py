@@ -71,7 +71,8 @@ def lr_at_epoch(cfg: CompletionConfig, epoch: int) -> float:
 
 @dataclass(frozen=True)
 class TrainResult:
-    """Where the weights went and how training ended (``final_loss`` NaN when no epoch ran in this call).
+    """Where the weights went and how training ended: the last epoch's mean loss and the training seconds of
+    every epoch of the run (a resumed run counts the logged ones too; NaN loss when no epoch was ever logged).
 
     ``train_hash`` is the hash of the run's training settings, as recorded in ``model.pt``'s meta.
     """
@@ -293,13 +294,18 @@ def _write_loss_plot(csv_path: Path, png_path: Path, spec: HoldoutCurve = Holdou
     plt.close(fig)
 
 
+def _logged_epochs(csv_path: Path) -> list[dict]:
+    """The epochs logged in ``loss.csv`` (none when it is absent)."""
+    try:
+        with csv_path.open() as f:
+            return list(csv.DictReader(f))
+    except OSError:
+        return []
+
+
 def _trained_seconds(csv_path: Path) -> float:
     """Training seconds already spent by the epochs logged in ``loss.csv`` (a resumed run adds to them)."""
-    try:
-        rows = list(csv.DictReader(csv_path.open()))
-    except OSError:
-        return 0.0
-    return float(sum(float(r.get("seconds") or 0.0) for r in rows))
+    return float(sum(float(r.get("seconds") or 0.0) for r in _logged_epochs(csv_path)))
 
 
 def _bn_batches(data: CompletionCrops, cfg: CompletionConfig, seed: int, batch: int, device: torch.device):
@@ -393,7 +399,6 @@ def train_completion(frames: Sequence[Any], cfg: CompletionConfig, out_dir: Path
         write_text_atomic(baseline, json.dumps({"frames": [f.name for f in held_out], **ref}, indent=2) + "\n")
         if progress is not None:
             progress(source.describe_pseudo(len(held_out), ref))
-    t_start = time.perf_counter()
     final = math.nan
     for epoch in range(start_epoch, cfg.epochs):
         lr = lr_at_epoch(cfg, epoch)
@@ -444,5 +449,7 @@ def train_completion(frames: Sequence[Any], cfg: CompletionConfig, out_dir: Path
         save_checkpoint(weights, model, {**checkpoint_meta(cfg, model, cfg.epochs - 1, seed, data_label, settings),
                                          **source.meta(), **worlds_meta})
     barrier()
-    return TrainResult(weights, cfg.epochs, final, count_parameters(unwrap(model)), time.perf_counter() - t_start,
-                       training_hash(settings))
+    if start_epoch >= cfg.epochs and env.is_main:  # nothing left to train: the logged run's last loss and time
+        rows = _logged_epochs(csv_path)
+        final, wall = (float(rows[-1]["loss"]) if rows else math.nan), _trained_seconds(csv_path)
+    return TrainResult(weights, cfg.epochs, final, count_parameters(unwrap(model)), wall, training_hash(settings))

@@ -94,7 +94,9 @@ def test_resume_only_under_the_same_training_settings(depth_tree, tmp_path, capl
     w3 = _weights(out / "model.pt")
     res = train_completion(frames, tiny_cfg(epochs=2, lr=5e-3, device="cpu", pp_mode="none", loader_workers=0),
                            out, seed=3)
-    assert _loss_epochs(out) == [0, 1] and math.isnan(res.final_loss)
+    logged = list(csv.DictReader((out / "loss.csv").open()))
+    assert _loss_epochs(out) == [0, 1] and res.final_loss == float(logged[-1]["loss"])  # the run's, not NaN
+    assert res.seconds == pytest.approx(sum(float(r["seconds"]) for r in logged))  # its training time, not ~0
     assert all(torch.equal(w3[k], v) for k, v in _weights(out / "model.pt").items())
     # structural_loss switched: starts over although the old run got further
     train_completion(frames, tiny_cfg(epochs=2, lr=5e-3, structural_loss=False), out, seed=3)
@@ -149,15 +151,15 @@ def test_every_config_field_is_a_training_key_or_excluded_on_purpose():
     from pipeline.config import config_hash
     from pipeline.config.completion import COMPLETION_STAGE_KEYS, COMPLETION_TRAIN_KEYS
 
-    excluded = {"epochs", "loader_workers", "device", "weights", "pp_mode", "pp_threshold_m", "min_depth_m",
-                "holdout_eval_frames", "input_cache_gib"}
+    excluded = {"epochs", "loader_workers", "device", "weights", "dcu_weights", "pp_mode", "pp_threshold_m",
+                "min_depth_m", "holdout_eval_frames", "input_cache_gib"}
     assert {f.name for f in fields(CompletionConfig)} == set(COMPLETION_TRAIN_KEYS) | excluded
     assert not excluded & set(COMPLETION_TRAIN_KEYS)
     # the training stage of `train completion` / `run ablation`: device and PP reuse it, lr and epochs do not
     c = CompletionConfig()
     h = config_hash(c, COMPLETION_STAGE_KEYS)
-    assert config_hash(replace(c, device="cpu", pp_mode="none", pp_threshold_m=3.0, weights="w.pt"),
-                       COMPLETION_STAGE_KEYS) == h
+    assert config_hash(replace(c, device="cpu", pp_mode="none", pp_threshold_m=3.0, weights="w.pt",
+                               dcu_weights="d.pt"), COMPLETION_STAGE_KEYS) == h
     assert config_hash(replace(c, lr=2e-3), COMPLETION_STAGE_KEYS) != h
     assert config_hash(replace(c, epochs=3), COMPLETION_STAGE_KEYS) != h
 
