@@ -21,8 +21,9 @@
 # and the held-out curve: 6 epochs are about 40 minutes per method (Adam 1e-3 for 3 epochs, then halved every
 # epoch). Scoring one 480x640 frame at the 7 counts (2 methods and the pseudo depth) took 4.7 s, so the 486
 # val frames take about 40 minutes (ma protocol: 1.1 s a frame); --max-frames N scores fewer.
-# To train: pipeline run indoor --train (writes results/indoor/train/paper/<method>/model.pt; no indoor weights
-# are shipped yet: copied to pipeline/weights/indoor_<method>.pt they become the default).
+# To train: pipeline run indoor --train (writes results/indoor/train/paper/<method>/model.pt). The two units
+# trained so on the embedded world ship as pipeline/weights/indoor_{denselidar,dcu}.pt, the default of run indoor
+# (how they were trained: pipeline/weights/README.md).
 name: indoor_default
 data:
   synth_preset: indoor
