@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import shutil
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -26,6 +27,7 @@ TINY = ["--set", "completion.width=0.05", "--set", "completion.epochs=1", "--set
         "--set", "completion.holdout_eval_frames=1", "--set", "indoor.holdout_frames=1",
         "--set", "indoor.holdout_samples=100", "--set", "completion.device=cpu"]
 SAMPLES = ["--samples", "100,1000"]
+REPO = Path(__file__).resolve().parents[3]
 
 
 def scene(k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -259,3 +261,30 @@ def test_cli_arguments(tmp_path, capsys):
     assert run("--data", tmp_path, "--out", tmp_path / "o") == 2  # an empty folder: no NYUv2 layout
     assert "no NYUv2 layout recognised" in error_lines(capsys)[0]
     assert set(PAPER_TABLE7["DenseLiDAR"]) == {100, 300, 500, 1000, 3000, 5000, 10000}
+
+
+@pytest.mark.parametrize("method", ["denselidar", "dcu"])
+def test_the_shipped_indoor_units_are_their_configs(method):
+    """pipeline/weights/indoor_<method>.pt passes the run's own check for its method, and records the settings of
+    configs/indoor_default.yaml with that method's switches, the indoor keys and the embedded indoor world's train
+    frames less the held-out rooms (963 - 2 rooms of 9 = 945): `pipeline run indoor --train` reproduces it."""
+    from pipeline.completion.indoor_train import IndoorFrames
+    from pipeline.completion.train import training_hash, training_settings
+    from pipeline.config import ExperimentConfig, load_config
+    from pipeline.runs.indoor import check_weights, method_config, shipped_weights
+    from pipeline.synth.presets import get_indoor_preset
+    from pipeline.torchutil import load_checkpoint
+
+    cfg = load_config(ExperimentConfig, REPO / "configs" / "indoor_default.yaml")
+    path = shipped_weights(method, None)
+    check_weights(path, method, cfg.indoor.protocol, cfg.indoor.max_depth_m)
+    meta = load_checkpoint(path)["meta"]
+    preset = get_indoor_preset(cfg.data.synth_preset)
+    held = -(-cfg.indoor.holdout_frames // preset.frames_per_room) * preset.frames_per_room
+    assert preset.train_frames - held == 945
+    want = {**training_settings(method_config(cfg.completion, method), cfg.run.seed, []),
+            "frames": preset.train_frames - held, "indoor": IndoorFrames(cfg.indoor, method, None).settings_indoor}
+    got = meta["train_settings"]
+    assert {k: v for k, v in got.items() if k != "frames_sha256"} == {k: v for k, v in want.items()
+                                                                      if k != "frames_sha256"}
+    assert training_hash(got) == meta["train_hash"] and meta["method"] == method
