@@ -571,7 +571,8 @@ def run_slam(src: DataSource, seq: str, cfg: ExperimentConfig, out: Path, weight
                                                     "settings": str(settings), "vocabulary": str(vocabulary),
                                                     "pace": scfg.pace, "pace_factor": scfg.pace_factor,
                                                     "modes": runs_json}, indent=2) + "\n")
-    md = markdown_summary(summary, src.is_synthetic, records, feed_note(scfg))
+    md = markdown_summary(summary, src.is_synthetic, records, feed_note(scfg),
+                          kitti_seq=sequence_roles(src.root, [seq])[seq][1])
     write_text_atomic(out / "summary.md", md)
     figures = write_figures(out / "figures", inp.gt_cam0[: inp.n_frames], inp.poses_path, summary, records,
                             times_path=inp.times_path)

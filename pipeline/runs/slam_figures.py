@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -58,6 +58,13 @@ def write_figures(fig_dir: Path, gt_cam0: np.ndarray, gt_path: Path, summary: Sl
     return written
 
 
+def t_rel_axis_is_log(means: Sequence[Optional[float]], span: float = 20.0) -> bool:
+    """Whether the t_rel figure needs a log axis: the positive means [%] span more than ``span`` times (a
+    highway's tens of percent beside an urban sequence's tenths would leave the urban bars invisible)."""
+    pos = [m for m in means if m is not None and m > 0]
+    return len(pos) > 1 and max(pos) / min(pos) > span
+
+
 def write_sequences_figure(path: Path, cross: CrossSummary) -> Path | None:
     """t_rel [%] per sequence and mode, bars at the mean with the runs' std as error bars; a mode whose runs all
     failed is marked 'failed', one with no scored run 'n/a'. None (nothing written) when no mode ran."""
@@ -74,6 +81,9 @@ def write_sequences_figure(path: Path, cross: CrossSummary) -> Path | None:
     width = 0.8 / len(modes)
     top = max([e.t_rel_pct.mean + (e.t_rel_pct.std or 0) for q in seqs for e in cross.modes[q].values()
                if e.t_rel_pct.mean is not None] or [1.0])
+    means = [e.t_rel_pct.mean for q in seqs for e in cross.modes[q].values() if e.t_rel_pct.mean is not None]
+    log = t_rel_axis_is_log(means)
+    floor = 10 ** np.floor(np.log10(min(m for m in means if m > 0)) - 0.5) if log else 0.0
     for k, mode in enumerate(modes):
         x = np.arange(len(seqs)) + (k - (len(modes) - 1) / 2) * width
         for xi, q in zip(x, seqs):
@@ -81,15 +91,19 @@ def write_sequences_figure(path: Path, cross: CrossSummary) -> Path | None:
             if e is None:
                 continue
             if e.t_rel_pct.mean is None:
-                ax.text(xi, 0.02 * top, "failed" if e.all_failed else "n/a", rotation=90, ha="center", va="bottom",
-                        fontsize=7)
+                ax.text(xi, floor * 1.2 if log else 0.02 * top, "failed" if e.all_failed else "n/a", rotation=90,
+                        ha="center", va="bottom", fontsize=7)
                 continue
             ax.bar(xi, e.t_rel_pct.mean, width, yerr=e.t_rel_pct.std, capsize=3, color=f"C{k}",
                    label=MODES[mode].label if q == next(s for s in seqs if mode in cross.modes[s]) else None)
     kinds = {q: (cross.sequences[q].character or "").replace("_", " ") for q in seqs}
     ax.set_xticks(np.arange(len(seqs)), [f"{q}\n{kinds[q]}" if kinds[q] else q for q in seqs])
-    ax.set_ylabel("t_rel [%] (mean ± std over runs)")
-    ax.set_ylim(0, top * 1.15)
+    ax.set_ylabel("t_rel [%] (mean ± std over runs)" + (", log scale" if log else ""))
+    if log:
+        ax.set_yscale("log")
+        ax.set_ylim(floor, top * 2.0)
+    else:
+        ax.set_ylim(0, top * 1.15)
     ax.grid(True, axis="y", alpha=0.3)
     if ax.get_legend_handles_labels()[1]:
         ax.legend(fontsize=8)
@@ -101,4 +115,4 @@ def write_sequences_figure(path: Path, cross: CrossSummary) -> Path | None:
     return path
 
 
-__all__ = ["representative_run", "write_figures", "write_sequences_figure"]
+__all__ = ["representative_run", "t_rel_axis_is_log", "write_figures", "write_sequences_figure"]

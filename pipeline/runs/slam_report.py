@@ -245,10 +245,10 @@ def _cell(entry: ModeSummary, records: Sequence[RunRecord] = ()) -> str:
     return f"{one(t)} / {one(r)}"
 
 
-def _paper_cell(row: Optional[str], seq: str, table: dict) -> str:
+def _paper_cell(row: Optional[str], seq: Optional[str], table: dict) -> str:
     if row is None:
         return "not in the paper"
-    if seq not in table[row]["seqs"]:
+    if seq is None or seq not in table[row]["seqs"]:
         return "n/a"
     v = table[row]["seqs"][seq]
     return "-" if v is None else f"{v[0]:.2f}/{v[1]:.2f}"
@@ -275,21 +275,32 @@ def _held_note(records: Optional[Mapping[str, Sequence[RunRecord]]]) -> str:
 
 
 def markdown_summary(summary: SlamSummary, is_synthetic: bool,
-                     records: Optional[Mapping[str, Sequence[RunRecord]]] = None, feed: str = "") -> str:
-    """The paper's Table 6 layout for one sequence, the paper's KITTI numbers beside (labelled)."""
+                     records: Optional[Mapping[str, Sequence[RunRecord]]] = None, feed: str = "",
+                     kitti_seq: Optional[str] = None) -> str:
+    """The paper's Table 6 layout for one sequence, the paper's KITTI numbers beside (labelled).
+
+    ``kitti_seq``: the real KITTI sequence whose figures stand beside (:func:`pipeline.runs.slam.sequence_roles`:
+    on KITTI the sequence itself, on the synthetic world the one it plays the role of; None: none, and the paper
+    columns say so rather than show another sequence's figures).
+    """
     seq = summary.seq
     paper = paper_table6()
-    in_paper = seq in paper["Stereo"]["seqs"]
+    in_paper = kitti_seq is not None and kitti_seq in paper["Stereo"]["seqs"]
     lines = [f"# ORB-SLAM3 on odometry sequence {seq} (the paper's Table 6 layout)", ""]
     lines.append(f"**Data: {summary.data}.**")
     if is_synthetic:
         lines.append("These numbers come from the synthetic world, not from KITTI: they are not KITTI results "
                      "and are not comparable with the paper's columns.")
-    lines += ["", "The columns marked *paper* are the paper's numbers on real KITTI "
-              f"{'sequence ' + seq if in_paper else 'sequences 00-10 (this sequence is not among them)'} "
+    if not in_paper:
+        where = "sequences 00-10; this sequence stands for none of them, so its paper cells are n/a"
+    elif kitti_seq == seq and not is_synthetic:
+        where = f"sequence {seq}"
+    else:
+        where = f"sequence {kitti_seq}, whose role this sequence plays"
+    lines += ["", f"The columns marked *paper* are the paper's numbers on real KITTI {where} "
               "(ORB-SLAM2, 25 runs each; Table 6), printed beside for reference only.", ""]
     head = ["t_rel (%) / r_rel (deg/100m)", f"{seq}: this run (mean ± std)", "failed runs", "tracked frames",
-            "MP", "FPS", f"paper: KITTI {seq}" if in_paper else "paper", "paper: MP"]
+            "MP", "FPS", f"paper: KITTI {kitti_seq}" if in_paper else "paper", "paper: MP"]
     rows = []
     for name, entry in summary.modes.items():
         spec = MODES[name]
@@ -297,8 +308,8 @@ def markdown_summary(summary: SlamSummary, is_synthetic: bool,
         tracked = "n/a" if entry.tracked_frac is None else f"{100 * entry.tracked_frac:.1f}%"
         rows.append([spec.label, _cell(entry, (records or {}).get(name, ())), f"{entry.failures}/{entry.runs}",
                      tracked, _fmt(entry.matched_points, 0), _fmt(entry.fps, 1),
-                     _paper_cell(spec.paper_row, seq, paper), str(mp)])
-    rows.append(["+DeepLiDARD", "not run here", "", "", "", "", _paper_cell("+DeepLiDARD", seq, paper),
+                     _paper_cell(spec.paper_row, kitti_seq, paper), str(mp)])
+    rows.append(["+DeepLiDARD", "not run here", "", "", "", "", _paper_cell("+DeepLiDARD", kitti_seq, paper),
                  str(paper["+DeepLiDARD"]["mp"])])
     lines.append(markdown_table(head, rows))
     lines += ["", "'-' denotes tracking failure (every run failed). A run fails when ORB-SLAM crashes, never "

@@ -128,7 +128,8 @@ def test_markdown_rows_by_hand():
              "rgbd_sparse": ModeSummary(2, 2, none, none, 0.1, 5.0, None),
              "rgbd_pseudo": ModeSummary(1, 0, none, none, 0.95, 250.0, 9.96)}
     records = {"rgbd_pseudo": [_rec(0, not_scored="no segment of 100 m")]}
-    md = markdown_summary(SlamSummary("00", "KITTI-layout data at /k", modes), False, records, "Fed fast.")
+    md = markdown_summary(SlamSummary("00", "KITTI-layout data at /k", modes), False, records, "Fed fast.",
+                          kitti_seq="00")
     lines = md.splitlines()
     i = lines.index("| t_rel (%) / r_rel (deg/100m) | 00: this run (mean ± std) | failed runs | tracked frames | MP "
                     "| FPS | paper: KITTI 00 | paper: MP |")
@@ -143,10 +144,18 @@ def test_markdown_rows_by_hand():
     # the trajectory files, and the frames the KITTI files hold (10 frames, 9 in the trajectory: 1 held)
     assert "`run_<k>.tum`" in lines[-1] and "`run_<k>.txt`" in lines[-1]
     assert lines[-1].endswith("Frames held in the KITTI files (summed over runs): rgbd_pseudo 1.")
-    # a sequence outside the paper's 00-10
-    md = markdown_summary(SlamSummary("11", "synthetic world at /w", {"stereo": modes["stereo"]}), True)
-    assert "| Stereo | 1.23 ± 0.50 / 0.25 ± 0.12 | 0/2 | 100.0% | 318 | 15.0 | n/a | 318 |" in md.splitlines()
-    assert "this sequence is not among them" in md and "not KITTI results" in md
+    assert "real KITTI sequence 00 (ORB-SLAM2" in md
+    # a sequence that stands for no KITTI sequence (outside 00-10, or the synthetic world's urban 01): n/a, not
+    # another sequence's figures
+    for seq in ("11", "01"):
+        md = markdown_summary(SlamSummary(seq, "synthetic world at /w", {"stereo": modes["stereo"]}), True)
+        assert "| Stereo | 1.23 ± 0.50 / 0.25 ± 0.12 | 0/2 | 100.0% | 318 | 15.0 | n/a | 318 |" in md.splitlines()
+        assert "stands for none of them" in md and "not KITTI results" in md and "paper: KITTI" not in md
+    # the synthetic highway 02 plays KITTI 01's role: KITTI 01's figures (stereo 1.48 / 0.21), not KITTI 02's
+    md = markdown_summary(SlamSummary("02", "synthetic world at /w", {"stereo": modes["stereo"]}), True,
+                          kitti_seq="01")
+    assert "| Stereo | 1.23 ± 0.50 / 0.25 ± 0.12 | 0/2 | 100.0% | 318 | 15.0 | 1.48/0.21 | 318 |" in md.splitlines()
+    assert "| FPS | paper: KITTI 01 | paper: MP |" in md and "sequence 01, whose role this sequence plays" in md
 
 
 def test_paper_table6_cells():
