@@ -51,7 +51,7 @@ class IndoorFrames:
     @property
     def curve(self) -> HoldoutCurve:
         return HoldoutCurve(column="holdout_rmse_m", baseline_key="rmse_m",
-                            ylabel=f"RMSE on held-out train frames at {self.indoor.holdout_samples} points [m]",
+                            ylabel=f"held-out RMSE at {self.indoor.holdout_samples} points [m]",
                             label=self.method, baseline_format="pseudo depth ({:.3f} m)")
 
     @property
