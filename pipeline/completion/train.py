@@ -303,6 +303,16 @@ def _logged_epochs(csv_path: Path) -> list[dict]:
         return []
 
 
+def _drop_logged_epochs_from(csv_path: Path, epoch: int) -> None:
+    """Remove the rows of epochs >= ``epoch`` from ``loss.csv``: a run killed after logging an epoch but before
+    its ``last.pt`` was saved resumes at that epoch again, and must not log (and count the seconds of) it twice."""
+    lines = csv_path.read_text().splitlines(keepends=True)
+    keep = lines[:1] + [ln for ln in lines[1:] if ln.strip() and int(ln.split(",", 1)[0]) < epoch]
+    if len(keep) != len(lines):
+        with atomic_path(csv_path) as tmp:
+            tmp.write_text("".join(keep))
+
+
 def _trained_seconds(csv_path: Path) -> float:
     """Training seconds already spent by the epochs logged in ``loss.csv`` (a resumed run adds to them)."""
     return float(sum(float(r.get("seconds") or 0.0) for r in _logged_epochs(csv_path)))
@@ -388,6 +398,8 @@ def train_completion(frames: Sequence[Any], cfg: CompletionConfig, out_dir: Path
         if start_epoch == 0 or not csv_path.is_file():
             with atomic_path(csv_path) as tmp:
                 tmp.write_text(",".join(LOSS_BASE_COLUMNS + tuple(source.holdout_columns)) + "\n")
+        else:
+            _drop_logged_epochs_from(csv_path, start_epoch)
     wall = _trained_seconds(csv_path) if start_epoch else 0.0
     baseline = out_dir / "holdout_pseudo.json"
     if env.is_main and held_out and not baseline.is_file():  # the pseudo depth on the same frames: the bar to beat

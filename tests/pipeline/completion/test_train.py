@@ -43,6 +43,14 @@ def test_train_resume_and_outputs(depth_tree, tmp_path):
     train_completion(frames, tiny_cfg(epochs=3), out, seed=3)
     rows = list(csv.DictReader((out / "loss.csv").open()))
     assert [int(r["epoch"]) for r in rows] == [0, 1, 2]
+    # a kill after epoch 3 was logged but before its last.pt was saved: the resumed run trains epoch 3 again and
+    # logs it once, and the training seconds count it once
+    logged = (out / "loss.csv").read_text()
+    (out / "loss.csv").write_text(logged + "3,0.001,9,9,9,9,1000.00,9999.0" + ",9" * (len(rows[0]) - 8) + "\n")
+    res = train_completion(frames, tiny_cfg(epochs=4), out, seed=3)
+    rows = list(csv.DictReader((out / "loss.csv").open()))
+    assert [int(r["epoch"]) for r in rows] == [0, 1, 2, 3] and float(rows[3]["seconds"]) < 1000
+    assert res.seconds == pytest.approx(sum(float(r["seconds"]) for r in rows), abs=0.1)
 
 
 def test_structural_switch_changes_the_loss(depth_tree, tmp_path):
