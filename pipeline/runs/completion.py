@@ -117,7 +117,7 @@ def completion_training(ccfg, src: DataSource, out: Path, seed: int, stage_name:
 
     def work(out_dir: Path) -> dict:
         res = train_completion(frames, ccfg, out_dir, seed=seed, data_label=src.train_label,
-                               progress=lambda m: progress(m), extra_frames=extra_frames,
+                               progress=progress, extra_frames=extra_frames,
                                data_worlds=src.trained_worlds_json())
         return {"weights": str(res.weights), "final_loss": res.final_loss, "parameters": res.parameters,
                 "seconds": res.seconds, "frames": len(frames) + len(extra_frames), "data": src.train_label,

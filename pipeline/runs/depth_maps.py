@@ -41,6 +41,8 @@ NETWORK_KINDS = (*COMPLETION_KINDS, "dcu")
 """The kinds made by a network (the DenseLiDAR unit or the single-DCU baseline)."""
 GROUPS = {"sparse": ("sparse",), "pseudo": ("pseudo",), "completion": COMPLETION_KINDS, "dcu": ("dcu",)}
 GROUP_OF = {k: g for g, kinds in GROUPS.items() for k in kinds}
+NETWORK_GROUPS = ("completion", "dcu")
+"""The groups made by a network pass over the image and the sparse depth."""
 SHIPPED_COMPLETION_WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "completion_default.pt"
 SHIPPED_DCU_WEIGHTS = SHIPPED_COMPLETION_WEIGHTS.with_name("completion_dcu.pt")
 
@@ -129,7 +131,7 @@ class DepthMapJob:
 
     def inputs(self, item: DepthItem) -> list[Path]:
         files = [Path(item.scan), Path(item.calib)]
-        return files + [Path(item.image)] if self.group in ("completion", "dcu") else files
+        return files + [Path(item.image)] if self.group in NETWORK_GROUPS else files
 
     def outputs(self, item: DepthItem) -> list[Path]:
         return [self.path(k, item.key) for k in GROUPS[self.group]]
@@ -138,20 +140,16 @@ class DepthMapJob:
         """Compute and write this group's maps of ``item``; returns each map's density (share of pixels > 0)."""
         from pipeline.kitti.files import read_image, write_depth_png
 
-        if self.group == "completion":
+        if self.group in NETWORK_GROUPS:
             from pipeline.completion.backends import cached_completer
             from pipeline.completion.postprocess import pp_threshold
 
+            dense_pp = self.group == "completion"  # the baseline's maps are not post-processed
             rgb = read_image(item.image)
-            res = cached_completer(self.weights, "torch", self.device)(rgb, sparse_depth(item, rgb.shape[:2]),
-                                                       pp_threshold=pp_threshold(self.pp_mode, self.pp_threshold_m))
-            maps = {"dense": res.dense, "dense_pp": res.dense_pp}
-        elif self.group == "dcu":
-            from pipeline.completion.backends import cached_completer
-
-            rgb = read_image(item.image)
-            maps = {"dcu": cached_completer(self.weights, "torch", self.device)(rgb, sparse_depth(item, rgb.shape[:2]),
-                                                                          pp_threshold=None).dense}
+            res = cached_completer(self.weights, "torch", self.device)(
+                rgb, sparse_depth(item, rgb.shape[:2]),
+                pp_threshold=pp_threshold(self.pp_mode, self.pp_threshold_m) if dense_pp else None)
+            maps = {"dense": res.dense, "dense_pp": res.dense_pp} if dense_pp else {"dcu": res.dense}
         elif self.group == "pseudo":
             from pipeline.completion.pseudo_depth import pseudo_depth
 
@@ -189,15 +187,12 @@ def depth_map_stage(group: str, root: Path, data_root: Path, cfg: CompletionConf
     """The :class:`FrameStage` and job of one group of maps below ``root`` for the tree ``data_root``."""
     if group not in GROUPS:
         raise ValueError(f"unknown depth-map group {group!r}")
-    if group == "completion":
-        w = completion_weights(cfg, weights)
-        job = DepthMapJob(str(root), group, str(w), cfg.device, cfg.pp_mode, cfg.pp_threshold_m)
-        settings = {"device": cfg.device, "pp": [cfg.pp_mode, cfg.pp_threshold_m]}
+    if group in NETWORK_GROUPS:
+        w = network_weights(GROUPS[group][0], cfg, weights)
+        pp = (cfg.pp_mode, cfg.pp_threshold_m) if group == "completion" else ()
+        job = DepthMapJob(str(root), group, str(w), cfg.device, *pp)
+        settings = {"device": cfg.device, **({"pp": list(pp)} if pp else {})}
         return FrameStage(f"depth-{group}", job.stage_dir, data_root, weights=[w], settings=settings), job
-    if group == "dcu":
-        w = dcu_weights(cfg)
-        job = DepthMapJob(str(root), group, str(w), cfg.device)
-        return FrameStage(f"depth-{group}", job.stage_dir, data_root, weights=[w], settings={"device": cfg.device}), job
     job = DepthMapJob(str(root), group)
     return FrameStage(f"depth-{group}", job.stage_dir, data_root), job
 
