@@ -76,6 +76,14 @@ class Switches:
         """The depth-branch input the model takes under these switches (see :data:`DEPTH_INPUTS`)."""
         return "sparse_pseudo" if self.residual else "sparse_mask"
 
+    @property
+    def label(self) -> str:
+        """What a unit trained with these switches is, for figures: ``DenseLiDAR`` (all on), ``single DCU``
+        (all off, the baseline) or the baseline plus the designs that are on (paper Table 3's rows)."""
+        on = [name for name, v in (("rectification", self.rectification), ("structural loss", self.structural_loss),
+                                   ("residual", self.residual)) if v]
+        return "DenseLiDAR" if len(on) == 3 else " + ".join(["single DCU", *on])
+
 
 PAPER_SWITCHES = Switches()
 BASELINE_SWITCHES = Switches(rectification=False, structural_loss=False, residual=False)

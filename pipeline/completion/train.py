@@ -27,7 +27,7 @@ import hashlib
 import logging
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Callable, Optional, Protocol, Sequence
 
@@ -168,12 +168,13 @@ def model_holdout_errors(model: torch.nn.Module, meta: dict, frames: Sequence[De
 @dataclass(frozen=True)
 class HoldoutCurve:
     """How ``loss.png`` draws the held-out learning curve: its ``loss.csv`` column, the key of the pseudo depth's
-    value in ``holdout_pseudo.json``, the axis label, the curve's label and the pseudo line's label format."""
+    value in ``holdout_pseudo.json``, the axis label, the curve's label (empty: the trained unit's name from its
+    switches, :attr:`Switches.label`) and the pseudo line's label format."""
 
     column: str = "holdout_rmse_mm"
     baseline_key: str = "rmse_mm"
     ylabel: str = "RMSE on held-out train drives [mm]"
-    label: str = "DenseLiDAR"
+    label: str = ""
     baseline_format: str = "pseudo depth ({:.0f} mm)"
 
 
@@ -372,6 +373,7 @@ def train_completion(frames: Sequence[Any], cfg: CompletionConfig, out_dir: Path
     settings = source.settings(cfg, seed, frames)
     worlds_meta = {"train_worlds": [dict(w) for w in data_worlds]} if data_worlds else {}
     switches = Switches(cfg.rectification, cfg.structural_loss, cfg.residual)
+    curve_spec = source.curve if source.curve.label else replace(source.curve, label=switches.label)
     # channels-last: about 20 % faster steps on CPU (oneDNN) at the default width, and the layout CUDA prefers
     model = build_dcu(cfg.width, switches).to(device, memory_format=torch.channels_last)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
@@ -450,7 +452,7 @@ def train_completion(frames: Sequence[Any], cfg: CompletionConfig, out_dir: Path
             with csv_path.open("a") as f:
                 f.write(",".join(map(str, row)) + "\n")
             save_checkpoint(last, model, meta, opt)
-            _write_loss_plot(csv_path, png_path, source.curve)
+            _write_loss_plot(csv_path, png_path, curve_spec)
             if progress is not None:
                 curve = source.describe_model(held) if held_out else ""
                 progress(f"epoch {epoch + 1}/{cfg.epochs}: loss {means[0]:.4g} (depth {means[1]:.4g}, "

@@ -254,8 +254,10 @@ def run_ablation(args: argparse.Namespace) -> int:
         # the training of `train completion` (same frames, same rule of what makes a finished run reusable)
         stage, work = completion_training(ccfg, train_src, out, cfg.run.seed, f"ablation {name}",
                                           progress=lambda msg, name=name: print(f"[{name}] {msg}", flush=True))
-        train_frames = run_stage(stage, work)["results"]["frames"]
+        run_stage(stage, work)
         comp = Completer.from_checkpoint(out / "model.pt", device=cfg.completion.device)
+        # the frames trained on (the split's and extra worlds' train frames, less the held-out drives)
+        train_frames = comp.meta["train_settings"]["frames"]
         rows = []
         for _, f in items:
             rgb, sparse, gt = load_frame(f)

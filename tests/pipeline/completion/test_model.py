@@ -116,6 +116,11 @@ def test_switches_map_to_the_model():
     assert PAPER_SWITCHES.depth_input == "sparse_pseudo"
     m = build_dcu(0.25, Switches(rectification=False, structural_loss=False, residual=True))
     assert m.residual and m.depth_input == "sparse_pseudo"
+    # figures name a unit for what it is (paper Table 3's rows): never "DenseLiDAR" with a design off
+    assert (PAPER_SWITCHES.label, BASELINE_SWITCHES.label) == ("DenseLiDAR", "single DCU")
+    assert Switches(rectification=True, structural_loss=False, residual=True).label == \
+        "single DCU + rectification + residual"
+    assert Switches(structural_loss=False).label != "DenseLiDAR"
 
 
 def test_every_parameter_gets_a_gradient():

@@ -61,8 +61,9 @@ def test_studies_end_to_end(depth_tree, zero_residual, tmp_path):
     assert set(sp) == {"64", "32", "16"}
     assert main(["run", "ablation", *common, "--set", "completion.width=0.05", "--set", "completion.epochs=1",
                  "--set", "completion.crop_h=32", "--set", "completion.crop_w=64", "--set", "completion.top_crop=8",
-                 "--set", "completion.batch_size=2"]) == 0
-    ab = json.loads((out / "completion" / "ablation" / "summary.json").read_text())["variants"]
+                 "--set", "completion.batch_size=2", "--set", "completion.max_train_frames=3"]) == 0
+    summary = json.loads((out / "completion" / "ablation" / "summary.json").read_text())
+    ab = summary["variants"]
     assert list(ab) == ["baseline", "+rectification", "+structural", "+residual"]
     assert all(np.isfinite(v["rmse_mm"]) for v in ab.values())
     # --variants: only the single-DCU baseline (the dcu input's unit), its finished training reused as it is
@@ -70,10 +71,14 @@ def test_studies_end_to_end(depth_tree, zero_residual, tmp_path):
     stamp = (base / "manifest.json").stat().st_mtime_ns
     assert main(["run", "ablation", *common, "--variants", "baseline", "--set", "completion.width=0.05",
                  "--set", "completion.epochs=1", "--set", "completion.crop_h=32", "--set", "completion.crop_w=64",
-                 "--set", "completion.top_crop=8", "--set", "completion.batch_size=2"]) == 0
+                 "--set", "completion.top_crop=8", "--set", "completion.batch_size=2",
+                 "--set", "completion.max_train_frames=3"]) == 0
     only = json.loads((out / "completion" / "ablation" / "summary.json").read_text())["variants"]
     assert only == {"baseline": ab["baseline"]} and (base / "manifest.json").stat().st_mtime_ns == stamp
     meta = torch.load(base / "model.pt", weights_only=True)["meta"]
+    # the budget counts the frames trained on (3 of the tree's 4 train frames), not the train split's
+    assert len(list((depth_tree / "train").rglob("groundtruth/image_02/*.png"))) == 4
+    assert summary["budget"]["train_frames"] == meta["train_settings"]["frames"] == 3
     assert (meta["residual"], meta["rectification"], meta["depth_input"]) == (False, False, "sparse_mask")
 
 

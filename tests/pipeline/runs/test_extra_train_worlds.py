@@ -77,10 +77,18 @@ def test_extra_train_worlds_default_empty_and_validated(tmp_path):
         load_config(ExperimentConfig, None, ["data.synth_seed=5", "data.extra_train_worlds=[5]"])
 
 
-def test_the_shipped_completion_unit_is_its_configs():
-    """configs/completion_default.yaml's settings on the default world's train frames and those of its extra
-    worlds (all named by hand from the presets, in the order world_train_frames gives them) are those the shipped
-    checkpoint recorded, as are the worlds it trained on: the config's command reproduces the shipped file."""
+# the shipped street units and the switches of their recipes, named by hand: DenseLiDAR with its three designs on
+# (the config as it is), the single-DCU baseline with all three off (`run ablation --variants baseline`)
+SHIPPED_STREET_UNITS = {"completion_default.pt": {},
+                        "completion_dcu.pt": dict(rectification=False, structural_loss=False, residual=False)}
+
+
+@pytest.mark.parametrize("name", sorted(SHIPPED_STREET_UNITS))
+def test_the_shipped_completion_units_are_their_configs(name):
+    """configs/completion_default.yaml's settings (with the unit's switches) on the default world's train frames
+    and those of its extra worlds (all named by hand from the presets, in the order world_train_frames gives them)
+    are those the shipped checkpoint recorded, as are the worlds it trained on: the command in
+    pipeline/weights/README.md reproduces the shipped file."""
     cfg = load_config(ExperimentConfig, REPO / "configs" / "completion_default.yaml")
     p, tw = get_preset(cfg.data.synth_preset), get_preset("trainworld")
     frames = [DepthFrame(f"{drive_name(d)}/{k:010d}", Path("s"), None, Path("r")) for d in range(p.train_drives)
@@ -89,9 +97,10 @@ def test_the_shipped_completion_unit_is_its_configs():
              for s in cfg.data.extra_train_worlds for d in range(tw.train_drives)
              for k in range(tw.gt_window, tw.gt_window + tw.frames_per_drive)]
     assert len(extra) == 600
-    train, _ = KittiFrames().split(frames, cfg.completion)
-    settings = training_settings(cfg.completion, cfg.run.seed, [f.name for f in join_frames(train, extra)])
-    meta = load_checkpoint(REPO / "pipeline" / "weights" / "completion_default.pt")["meta"]
+    ccfg = dataclasses.replace(cfg.completion, **SHIPPED_STREET_UNITS[name])
+    train, _ = KittiFrames().split(frames, ccfg)
+    settings = training_settings(ccfg, cfg.run.seed, [f.name for f in join_frames(train, extra)])
+    meta = load_checkpoint(REPO / "pipeline" / "weights" / name)["meta"]
     assert settings == meta["train_settings"] and training_hash(settings) == meta["train_hash"]
     assert meta["train_worlds"] == [{"preset": "default", "seed": 0}, {"preset": "trainworld", "seed": 100},
                                     {"preset": "trainworld", "seed": 101}]
