@@ -707,8 +707,8 @@ def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: s
     from pipeline.eval.detection import evaluate_detection, frame_ap_statistics
     from pipeline.eval.detection_objects import detections_profile, match_objects
     from pipeline.kitti.files import read_labels
-    from pipeline.runs.detection_figures import write_ap_figure
-    from pipeline.runs.detection_report import SeededAP, cross_checks, paper_claims
+    from pipeline.runs.detection_figures import write_ap_figure, write_holdout_curves
+    from pipeline.runs.detection_report import SeededAP, cross_checks, holdout_curve_rows, paper_claims
 
     dc = cfg.detection
     layout = ObjectLayout(src.root)
@@ -801,6 +801,9 @@ def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: s
     write_figures(run_dir / "figures", frames, {n: input_source(n, dc) for n in inputs}, results_by_input,
                   maps, dc)
     write_ap_figure(run_dir / "figures" / "ap3d_moderate.png", summary)
+    # how each detector's training went, beside what it scores (the stopping rule's evidence)
+    write_holdout_curves(run_dir / "holdout_curves.csv", run_dir / "figures" / "holdout_curves.png",
+                         holdout_curve_rows({n: [d.meta for d in detectors[n]] for n in inputs}))
     return DetectionRunResult(summary.to_json(), run_dir / "summary.json", True)
 
 

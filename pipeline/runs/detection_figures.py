@@ -121,4 +121,54 @@ def write_ap_figure(path: Path, summary) -> Optional[Path]:
     return path
 
 
-__all__ = ["write_figures", "write_ap_figure"]
+def write_holdout_curves(csv_path: Path, png_path: Path, rows: Sequence[Mapping]) -> Optional[Path]:
+    """The detectors' held-out learning curves: ``rows`` (:func:`detection_report.holdout_curve_rows`) as a CSV and
+    a figure with one panel per input, the held-out box error [1 - share of boxes at the KITTI 3D IoU] against the
+    epoch for every seed, a star on each kept epoch. Nothing is written when no row has a held-out value."""
+    import csv
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from pipeline.fsutil import atomic_path, write_text_atomic
+    from pipeline.runs.detection_report import HOLDOUT_COLUMNS
+
+    rows = [r for r in rows if np.isfinite(r["holdout_box_error"])]
+    if not rows:
+        return None
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=HOLDOUT_COLUMNS, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (f"{r[k]:.3g}" if k == "lr" else f"{r[k]:.4f}") if isinstance(r[k], float) else r[k]
+                    for k in HOLDOUT_COLUMNS})
+    write_text_atomic(csv_path, buf.getvalue())
+    names = list(dict.fromkeys(r["input"] for r in rows))
+    fig, axes = plt.subplots(1, len(names), figsize=(3.5 * len(names) + 0.5, 3.3), sharey=True, squeeze=False)
+    for ax, name in zip(axes[0], names):
+        for seed in dict.fromkeys(r["seed"] for r in rows if r["input"] == name):
+            mine = [r for r in rows if r["input"] == name and r["seed"] == seed]
+            kept = [r for r in mine if r["kept"]]
+            label = f"seed {seed}" + (f" (kept {kept[0]['epoch']}: {kept[0]['holdout_box_error']:.3f})" if kept else "")
+            ax.plot([r["epoch"] for r in mine], [r["holdout_box_error"] for r in mine], marker="o", ms=3,
+                    label=label)
+            for r in kept:
+                ax.plot(r["epoch"], r["holdout_box_error"], "k*", ms=10, zorder=5)
+        ax.set_title(name)
+        ax.set_xlabel("epoch")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    axes[0, 0].set_ylabel("held-out box error")
+    fig.suptitle("F-PointNet held-out learning curves (* = kept epoch)", fontsize=10)
+    fig.tight_layout()
+    png_path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(png_path) as tmp:
+        fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    return png_path
+
+
+__all__ = ["write_figures", "write_ap_figure", "write_holdout_curves"]

@@ -360,6 +360,36 @@ def markdown_worlds(spread: Mapping[str, Any], split: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: the columns of ``holdout_curves.csv`` (one row per detector and epoch)
+HOLDOUT_COLUMNS = ("input", "seed", "epoch", "lr", "train_seconds_cum", "train_loss", "holdout_loss",
+                   "holdout_box_error", "kept")
+
+
+def holdout_curve_rows(detectors: Mapping[str, Sequence[Mapping[str, Any]]]) -> list[dict]:
+    """Each detector's held-out learning curve from its checkpoint meta, as rows of :data:`HOLDOUT_COLUMNS`.
+
+    ``detectors``: input -> the metas of its detectors (``history``: one record per epoch trained; ``extra``:
+    ``train_seed`` and ``best_epoch``, the kept epoch). ``train_seconds_cum`` is the training time up to and
+    including the epoch [s], rounded; ``kept`` is 1 on the epoch whose weights the file holds. A detector without a
+    held-out set has NaN held-out columns.
+    """
+    rows = []
+    for name, metas in detectors.items():
+        for k, meta in enumerate(metas):
+            extra = meta.get("extra", {})
+            seed = extra.get("train_seed", k)
+            kept = extra.get("best_epoch", meta.get("epoch"))
+            total = 0.0
+            for rec in meta.get("history", []):
+                total += float(rec.get("seconds", 0.0))
+                rows.append({"input": name, "seed": int(seed), "epoch": int(rec["epoch"]), "lr": float(rec["lr"]),
+                             "train_seconds_cum": int(round(total)), "train_loss": float(rec["total"]),
+                             "holdout_loss": float(rec.get("holdout_loss", float("nan"))),
+                             "holdout_box_error": float(rec.get("holdout_box_error", float("nan"))),
+                             "kept": int(rec["epoch"] == kept)})
+    return rows
+
+
 def _cell(v: Optional[float]) -> str:
     return "n/a" if v is None else f"{v:.2f}"
 
@@ -535,6 +565,6 @@ def markdown_summary(summary: DetectionSummary, data_label: str, synthetic: bool
 
 
 __all__ = ["CLASSES", "DIFFS", "INPUT_LABELS", "PAPER_TABLE5", "PAPER_ROW", "DEGENERATE_GT", "WITHIN_POINTS",
-           "CROSS_TOLERANCE", "ClassAP", "APBlock", "SeededAP", "DetectionSummary", "ap_block", "cross_checks",
-           "paper_claims", "markdown_summary",
+           "CROSS_TOLERANCE", "HOLDOUT_COLUMNS", "ClassAP", "APBlock", "SeededAP", "DetectionSummary", "ap_block",
+           "cross_checks", "paper_claims", "markdown_summary", "holdout_curve_rows",
            "world_spread", "markdown_worlds"]

@@ -176,3 +176,21 @@ def test_cross_checks_flag_a_detector_that_fails_on_the_scans_points():
                          checks=cross_checks(cross))
     md = markdown_summary(s, "d", True, {})
     assert "**Suspect trainings**" in md and "`dense` Car (-14.00)" in md and "`dense_pp` Car" not in md
+
+
+def test_holdout_curve_rows_by_hand():
+    from pipeline.runs.detection_report import HOLDOUT_COLUMNS, holdout_curve_rows
+
+    hist = [{"epoch": 0, "lr": 1e-3, "seconds": 10.4, "total": 5.0, "holdout_loss": 4.0, "holdout_box_error": 0.5},
+            {"epoch": 1, "lr": 5e-4, "seconds": 20.3, "total": 3.0, "holdout_loss": 3.5, "holdout_box_error": 0.4},
+            {"epoch": 2, "lr": 5e-4, "seconds": 20.0, "total": 2.0, "holdout_loss": 3.9, "holdout_box_error": 0.45}]
+    metas = {"dcu": [{"history": hist, "epoch": 1, "extra": {"train_seed": 2, "best_epoch": 1}}],
+             "sparse": [{"history": hist[:1], "epoch": 0, "extra": {}}]}
+    rows = holdout_curve_rows(metas)
+    assert [tuple(r) for r in rows] == [HOLDOUT_COLUMNS] * 4
+    assert [(r["input"], r["seed"], r["epoch"], r["train_seconds_cum"], r["kept"]) for r in rows] == [
+        ("dcu", 2, 0, 10, 0), ("dcu", 2, 1, 31, 1), ("dcu", 2, 2, 51, 0), ("sparse", 0, 0, 10, 1)]
+    assert rows[1]["holdout_box_error"] == 0.4 and rows[2]["train_loss"] == 2.0
+    # no held-out set: NaN held-out columns
+    nan = holdout_curve_rows({"sparse": [{"history": [{"epoch": 0, "lr": 1e-3, "seconds": 1, "total": 1.0}]}]})
+    assert np.isnan(nan[0]["holdout_box_error"]) and np.isnan(nan[0]["holdout_loss"])
