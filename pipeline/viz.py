@@ -7,6 +7,7 @@ of one figure compare directly; errors with a diverging scale in metres.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 from typing import Optional, Sequence
 
 import numpy as np
@@ -21,6 +22,17 @@ def _plt():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def save_figure(fig, path: os.PathLike | str, dpi: int = 100) -> Path:
+    """Write a matplotlib figure to ``path`` as PNG, atomically (a temporary name, then a rename; its folder made
+    first), and release it; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=dpi)
+    _plt().close(fig)
+    return path
 
 
 def colorize_depth(depth_m: np.ndarray, max_m: float = 80.0) -> np.ndarray:
@@ -65,11 +77,7 @@ def depth_panels_figure(panels: Sequence[tuple[str, np.ndarray, str]], title: st
 def save_depth_panels(path: os.PathLike | str, panels: Sequence[tuple[str, np.ndarray, str]], title: str = "",
                       max_m: float = 80.0, err_max_m: float = 5.0) -> None:
     """Write :func:`depth_panels_figure` to ``path`` (atomically)."""
-    plt = _plt()
-    fig = depth_panels_figure(panels, title, max_m, err_max_m)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=90)
-    plt.close(fig)
+    save_figure(depth_panels_figure(panels, title, max_m, err_max_m), path, dpi=90)
 
 
 def save_bev_clouds(path: os.PathLike | str, clouds: Sequence[tuple[str, np.ndarray]], title: str = "",
@@ -99,6 +107,4 @@ def save_bev_clouds(path: os.PathLike | str, clouds: Sequence[tuple[str, np.ndar
         ax.set_ylabel("z [m]")
     if title:
         fig.suptitle(title, fontsize=10)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=90)
-    plt.close(fig)
+    save_figure(fig, path, dpi=90)

@@ -261,6 +261,8 @@ def _write_loss_plot(csv_path: Path, png_path: Path, spec: HoldoutCurve = Holdou
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from pipeline.viz import save_figure
+
     rows = list(csv.DictReader(csv_path.open()))
     if not rows:
         return
@@ -290,9 +292,7 @@ def _write_loss_plot(csv_path: Path, png_path: Path, spec: HoldoutCurve = Holdou
         ax.grid(alpha=0.3)
         ax.legend()
     fig.tight_layout()
-    with atomic_path(png_path) as tmp:
-        fig.savefig(tmp, dpi=100)
-    plt.close(fig)
+    save_figure(fig, png_path)
 
 
 def _logged_epochs(csv_path: Path) -> list[dict]:

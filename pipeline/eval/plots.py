@@ -9,7 +9,7 @@ from typing import Sequence
 
 import numpy as np
 
-from pipeline.fsutil import atomic_path
+from pipeline.viz import save_figure
 
 
 def plot_per_length_errors(result, path: os.PathLike | str, title: str = "") -> Path:
@@ -34,10 +34,7 @@ def plot_per_length_errors(result, path: os.PathLike | str, title: str = "") -> 
         ax.legend(loc="upper right")
     fig.suptitle(title or f"t_rel {result.t_rel_pct:.4f} %, r_rel {result.r_rel_deg_per_100m:.4f} deg/100m "
                           f"(align: {result.align})")
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=100)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_trajectories(trajectories: Sequence, labels: Sequence[str], path: os.PathLike | str,
@@ -53,7 +50,4 @@ def plot_trajectories(trajectories: Sequence, labels: Sequence[str], path: os.Pa
     colors = ["black", "tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:cyan"]
     for i, (traj, label) in enumerate(zip(trajectories, labels)):
         evo_plot.traj(ax, mode, traj, style=styles[i % 4], color=colors[i % len(colors)], label=label)
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=100)
-    return path
+    return save_figure(fig, path)

@@ -74,7 +74,7 @@ def write_ap_figure(path: Path, summary) -> Optional[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from pipeline.fsutil import atomic_path
+    from pipeline.viz import save_figure
 
     names = list(summary.inputs)
     if not names:
@@ -114,11 +114,7 @@ def write_ap_figure(path: Path, summary) -> Optional[Path]:
         ax.grid(axis="y", alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 def write_holdout_curves(csv_path: Path, png_path: Path, rows: Sequence[Mapping]) -> Optional[Path]:
@@ -133,8 +129,9 @@ def write_holdout_curves(csv_path: Path, png_path: Path, rows: Sequence[Mapping]
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from pipeline.fsutil import atomic_path, write_text_atomic
+    from pipeline.fsutil import write_text_atomic
     from pipeline.runs.detection_report import HOLDOUT_COLUMNS
+    from pipeline.viz import save_figure
 
     rows = [r for r in rows if np.isfinite(r["holdout_box_error"])]
     if not rows:
@@ -164,11 +161,7 @@ def write_holdout_curves(csv_path: Path, png_path: Path, rows: Sequence[Mapping]
     axes[0, 0].set_ylabel("held-out box error")
     fig.suptitle("F-PointNet held-out learning curves (* = kept epoch)", fontsize=10)
     fig.tight_layout()
-    png_path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(png_path) as tmp:
-        fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    return png_path
+    return save_figure(fig, png_path)
 
 
 __all__ = ["write_figures", "write_ap_figure", "write_holdout_curves"]

@@ -7,8 +7,8 @@ import os
 from pathlib import Path
 from typing import Mapping
 
-from pipeline.fsutil import atomic_path
 from pipeline.runs.indoor_report import LABELS, PAPER_LABEL, PAPER_TABLE7
+from pipeline.viz import save_figure
 
 STYLES = {"denselidar": ("tab:red", "o"), "dcu": ("tab:blue", "s"), "pseudo": ("tab:gray", "^")}
 
@@ -42,10 +42,7 @@ def plot_rmse_vs_samples(summary: Mapping, path: os.PathLike | str) -> Path:
     ax.legend(fontsize=8)
     data = summary["data"]
     ax.set_title(f"{data if len(data) < 90 else data[:87] + '...'}\nprotocol {summary['protocol']}", fontsize=8)
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=100)
-    return path
+    return save_figure(fig, path)
 
 
 __all__ = ["plot_rmse_vs_samples"]

@@ -70,7 +70,7 @@ def write_sequences_figure(path: Path, cross: CrossSummary) -> Path | None:
     failed is marked 'failed', one with no scored run 'n/a'. None (nothing written) when no mode ran."""
     from matplotlib.figure import Figure
 
-    from pipeline.fsutil import atomic_path
+    from pipeline.viz import save_figure
 
     seqs = list(cross.modes)
     modes = [m for m in MODES if any(m in cross.modes[q] for q in seqs)]
@@ -108,11 +108,7 @@ def write_sequences_figure(path: Path, cross: CrossSummary) -> Path | None:
     if ax.get_legend_handles_labels()[1]:
         ax.legend(fontsize=8)
     ax.set_title(f"ORB-SLAM3 across sequences - {cross.data}", fontsize=9)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=100)
-    return path
+    return save_figure(fig, path)
 
 
 __all__ = ["representative_run", "t_rel_axis_is_log", "write_figures", "write_sequences_figure"]
