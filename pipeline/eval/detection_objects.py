@@ -108,3 +108,61 @@ def detections_profile(gt_frames: Sequence[Labels], det_frames: Sequence[Labels]
             "detections_per_frame": n_det / n, "matched_share": len(match_s) / n_det if n_det else None,
             "background_share": len(bg_s) / n_det if n_det else None, "median_score_matched": med(match_s),
             "median_score_background": med(bg_s)}
+
+
+def frustum_box_purity(points_rect: np.ndarray, from_sparse: np.ndarray, types: Sequence[str], box2d: np.ndarray,
+                       frame_ids: Sequence[int], gt: "dict[int, Labels]", *, iou_min: float = 0.5,
+                       margin_m: float = 0.1) -> dict[str, dict[str, Optional[float]]]:
+    """Where a frustum's points lie against the object it was cut for: per class, over the frustums whose 2D box
+    overlaps a ground-truth box of their class by ``iou_min`` (2D IoU; the best such box is the object), the
+    mean share of the scan's points and of the filled (depth-map) points inside that object's 3D box enlarged
+    by ``margin_m`` on every side, and the median range offset [m] of either kind within 1 m (bird's eye) of the
+    box centre: range (distance from the camera in x-z) of the point minus that of the centre (negative: in front).
+
+    Args:
+        points_rect: (F, N, >=3) the frustums' points, rectified camera frame [m].
+        from_sparse: (F, N) bool, True for the scan's points.
+        types, box2d, frame_ids: each frustum's class, 2D box [px] and frame.
+        gt: frame id -> that frame's ground-truth labels.
+    Returns: {class: {"frustums": matched count, "scan_in_box", "fill_in_box", "scan_range_offset_m",
+    "fill_range_offset_m"}} (None where a kind has no point).
+    """
+    from pipeline.eval.detection import iou_2d
+    from pipeline.kitti.geometry import points_in_boxes
+
+    acc: dict[str, list[list[float]]] = {}
+    for i, (cls, fid) in enumerate(zip(types, frame_ids)):
+        labels = gt.get(int(fid))
+        if labels is None:
+            continue
+        idx = np.flatnonzero(labels.type == cls)
+        if not len(idx):
+            continue
+        ious = iou_2d(np.asarray(box2d[i], dtype=np.float64)[None], labels.bbox[idx])[0]
+        if ious.max() < iou_min:
+            continue
+        j = idx[int(np.argmax(ious))]
+        pts = np.asarray(points_rect[i])[:, :3]
+        scan = np.asarray(from_sparse[i], dtype=bool)
+        loc = labels.location[j]
+        inside = points_in_boxes(pts, labels.dimensions[j] + 2 * margin_m, loc + np.array([0.0, margin_m, 0.0]),
+                                 labels.rotation_y[j])[0]
+        near = np.hypot(pts[:, 0] - loc[0], pts[:, 2] - loc[2]) < 1.0
+        offset = np.hypot(pts[:, 0], pts[:, 2]) - np.hypot(loc[0], loc[2])
+        row = acc.setdefault(str(cls), [[], [], [], [], []])
+        row[4].append(1.0)
+        for k, sel in enumerate((scan, ~scan)):
+            if sel.any():
+                row[k].append(float(inside[sel].mean()))
+            if (sel & near).any():
+                row[2 + k].append(float(np.median(offset[sel & near])))
+
+    def mean(v):
+        return float(np.mean(v)) if v else None
+
+    def median(v):
+        return float(np.median(v)) if v else None
+
+    return {c: {"frustums": len(r[4]), "scan_in_box": mean(r[0]), "fill_in_box": mean(r[1]),
+                "scan_range_offset_m": median(r[2]), "fill_range_offset_m": median(r[3])}
+            for c, r in sorted(acc.items())}

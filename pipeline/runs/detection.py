@@ -705,7 +705,7 @@ def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: s
     """Depth maps, frustums, inference, result files, AP, the comparison protocol and reports for ``inputs``."""
     from pipeline.eval.ap_bootstrap import paired_bootstrap
     from pipeline.eval.detection import evaluate_detection, frame_ap_statistics
-    from pipeline.eval.detection_objects import detections_profile, match_objects
+    from pipeline.eval.detection_objects import detections_profile, frustum_box_purity, match_objects
     from pipeline.kitti.files import read_labels
     from pipeline.runs.detection_figures import write_ap_figure, write_holdout_curves
     from pipeline.runs.detection_report import SeededAP, cross_checks, holdout_curve_rows, paper_claims
@@ -783,6 +783,14 @@ def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: s
     pp = bootstrap("dense_pp", "dense") if {"dense", "dense_pp"} <= set(inputs) else None
     claims = paper_claims(delta_objs, pp)
     fill = {n: frustums(n, detectors[n][0].model.n_points).depth_fill() for n in inputs}
+    # where the scan's and the filled points lie against the object each frustum was cut for
+    gt_by_id = dict(zip(ids_int, gts))
+    for n in inputs:
+        fs = frustums(n, detectors[n][0].model.n_points)
+        purity = frustum_box_purity(fs.points_rect, fs.from_sparse, fs.types, fs.box2d, fs.frame_ids, gt_by_id)
+        for c, v in purity.items():
+            if c in fill[n]:
+                fill[n][c].update({"matched_frustums": v.pop("frustums"), **v})
     objects = {n: {c: _mean_objects([match_objects(gts, df, c).summary() for df in own[n]]) for c in CLASSES}
                for n in inputs}
     n_study = n_study_block(cfg, inputs, detectors, seeded, stats, fill, gts, ids_int, frustums)

@@ -478,12 +478,22 @@ def _protocol_sections(summary: DetectionSummary) -> list[str]:
             markdown_table(["input", "class", "default N", "N = 1024", "difference [95 %]",
                             "frustums with depth-map points (default N)", "(N = 1024)"], rows), *_d2_line(summary)]
     if summary.fill:
-        rows = [[f"`{n}`", c, str(v["frustums"]), _pct(v["received_share"]), _pct(v["mean_point_share"])]
+        def offsets(v):
+            return " / ".join("-" if v.get(k) is None else f"{v[k]:+.3f}"
+                              for k in ("scan_range_offset_m", "fill_range_offset_m"))
+
+        rows = [[f"`{n}`", c, str(v["frustums"]), _pct(v["received_share"]), _pct(v["mean_point_share"]),
+                 f"{_pct(v.get('scan_in_box'))} / {_pct(v.get('fill_in_box'))}", offsets(v)]
                 for n, per in summary.fill.items() for c, v in per.items()]
         lines += ["", "## Which frustums got depth-map points", "", "Depth inputs take the scan's points first and "
                   "fill up to N with depth-map points: a frustum with N or more scan points is the same for every "
-                  "input.", "", markdown_table(["input", "class", "val frustums", "with depth-map points",
-                                                "mean share of depth-map points (those)"], rows)]
+                  "input. Where the points lie, over the frustums whose 2D box meets a ground-truth box of their "
+                  "class (2D IoU >= 0.5): the mean share of the scan's / the filled points inside that object's 3D "
+                  "box (0.1 m larger a side), and their median range offset from the box centre within 1 m of it "
+                  "[m] (negative: in front of the centre).", "",
+                  markdown_table(["input", "class", "val frustums", "with depth-map points",
+                                  "mean share of depth-map points (those)", "in the GT box: scan / filled",
+                                  "range - centre: scan / filled"], rows)]
     if summary.objects:
         rows = [[f"`{n}`", c, str(v["objects"]), _pct(v["matched_share"]), _num(v["median_best_iou_3d"], 3),
                  _num(v["median_centre_error_m"], 3)] for n, per in summary.objects.items() for c, v in per.items()]

@@ -64,3 +64,27 @@ def test_detections_profile_by_hand():
     assert p["gt_per_frame"] == 0.5 and p["detections_per_frame"] == 2.0 and p["median_gt_height_px"] == 50.0
     assert p["matched_share"] == 0.25 and p["background_share"] == 0.5
     assert p["median_score_matched"] == 0.9 and p["median_score_background"] == pytest.approx(0.25)
+
+
+def test_frustum_box_purity_by_hand():
+    from pipeline.eval.detection_objects import frustum_box_purity
+
+    # a pedestrian 1.6 x 0.6 x 0.8 (h, w, l) standing at x 0, z 10 (bottom centre y 1.6, ry 0; 2D box 100-200 px);
+    # frustum 0: four scan points on its front (z 9.8) and four filled ones, two inside (z 10.2), two 3 m behind
+    gt = {7: _labels(["Pedestrian"], [[0.0, 1.6, 10.0]], [[1.6, 0.6, 0.8]])}
+    scan = [[0.1, 1.0, 9.8], [-0.1, 1.2, 9.8], [0.0, 0.5, 9.8], [0.2, 0.8, 9.8]]
+    fill = [[0.1, 1.0, 10.2], [-0.1, 1.1, 10.2], [0.0, 1.0, 13.0], [0.1, 1.0, 13.0]]
+    pts = np.array([scan + fill] * 4, float)
+    from_sparse = np.array([[True] * 4 + [False] * 4] * 4)
+    box2d = np.array([[100.0, 100, 200, 200], [100.0, 100, 200, 200], [500.0, 100, 600, 200], [100.0, 100, 200, 200]])
+    # frustum 1 is a Car (no Car in the frame), 2 meets no box, 3 lies in a frame without labels: only 0 counts
+    out = frustum_box_purity(pts, from_sparse, ["Pedestrian", "Car", "Pedestrian", "Pedestrian"], box2d,
+                             [7, 7, 7, 8], gt)
+    assert list(out) == ["Pedestrian"]
+    p = out["Pedestrian"]
+    assert p["frustums"] == 1 and p["scan_in_box"] == 1.0 and p["fill_in_box"] == 0.5
+    # range offsets within 1 m of the centre: the scan's front at -0.2 m, the filled points inside at +0.2 m
+    # (the two 3 m behind are not near); range is the x-z distance from the camera
+    assert p["scan_range_offset_m"] == pytest.approx(np.median([np.hypot(x, z) - 10 for x, _, z in scan]))
+    assert p["fill_range_offset_m"] == pytest.approx(np.median([np.hypot(x, z) - 10 for x, _, z in fill[:2]]))
+    assert p["fill_range_offset_m"] > 0.19 and p["scan_range_offset_m"] < -0.19

@@ -82,6 +82,10 @@ def test_train_and_run_detection_end_to_end(tree, zero_residual, tmp_path, capsy
     assert [(c["input"], c["class"]) for c in summary["claims"]] == [("dense_pp", "Pedestrian"), ("dense_pp", "Cyclist")]
     assert {c["verdict"] for c in summary["claims"]} <= {"holds", "refuted", "inconclusive"}
     assert summary["fill"]["sparse"]["Car"]["received_share"] == 0.0  # the scan alone has no depth-map points
+    # where the points lie against the real cars (frustums from detections on them): the scan's on the car, no
+    # filled point to place
+    car = summary["fill"]["sparse"]["Car"]
+    assert car["matched_frustums"] >= 1 and 0.5 < car["scan_in_box"] <= 1 and car["fill_in_box"] is None
     assert summary["valid_gt"]["Car"] == [0, 2, 2] and summary["objects"]["sparse"]["Pedestrian"]["objects"] >= 1
     assert list(summary["inputs"]) == ["sparse", "dense_pp"]
     # frustums from the real detection file, counted here independently of the frustum code
