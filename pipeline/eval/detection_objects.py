@@ -15,8 +15,9 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from pipeline.eval.detection import iou_3d, labels_to_boxes3d
+from pipeline.eval.detection import iou_2d, iou_3d, labels_to_boxes3d
 from pipeline.kitti.files import Labels
+from pipeline.kitti.geometry import points_in_boxes
 
 
 @dataclass(frozen=True)
@@ -34,6 +35,14 @@ class ObjectMatches:
                 "matched_share": float(has.mean()) if n else None,
                 "median_best_iou_3d": float(np.median(self.best_iou)) if n else None,
                 "median_centre_error_m": float(np.median(self.centre_error_m[has])) if has.any() else None}
+
+
+def _median_or_none(v: Sequence[float]) -> Optional[float]:
+    return float(np.median(v)) if len(v) else None
+
+
+def _mean_or_none(v: Sequence[float]) -> Optional[float]:
+    return float(np.mean(v)) if len(v) else None
 
 
 def box_centres(boxes3d: np.ndarray) -> np.ndarray:
@@ -80,8 +89,6 @@ def detections_profile(gt_frames: Sequence[Labels], det_frames: Sequence[Labels]
     [px], detections per frame, the shares of matching and background detections and their median scores
     (None where there are none): the numbers that tell why one world's AP_2D differs from another's.
     """
-    from pipeline.eval.detection import iou_2d
-
     if len(gt_frames) != len(det_frames):
         raise ValueError(f"{len(gt_frames)} ground-truth frames but {len(det_frames)} detection frames")
     heights, match_s, bg_s, n_det, n_gt = [], [], [], 0, 0
@@ -100,10 +107,7 @@ def detections_profile(gt_frames: Sequence[Labels], det_frames: Sequence[Labels]
         match_s.extend(scores[own >= match_iou].tolist())
         bg_s.extend(scores[anyc < background_iou].tolist())
     n = max(len(gt_frames), 1)
-
-    def med(v: list) -> Optional[float]:
-        return float(np.median(v)) if v else None
-
+    med = _median_or_none
     return {"frames": len(gt_frames), "gt_per_frame": n_gt / n, "median_gt_height_px": med(heights),
             "detections_per_frame": n_det / n, "matched_share": len(match_s) / n_det if n_det else None,
             "background_share": len(bg_s) / n_det if n_det else None, "median_score_matched": med(match_s),
@@ -127,10 +131,8 @@ def frustum_box_purity(points_rect: np.ndarray, from_sparse: np.ndarray, types: 
     Returns: {class: {"frustums": matched count, "scan_in_box", "fill_in_box", "scan_range_offset_m",
     "fill_range_offset_m"}} (None where a kind has no point).
     """
-    from pipeline.eval.detection import iou_2d
-    from pipeline.kitti.geometry import points_in_boxes
-
-    acc: dict[str, list[list[float]]] = {}
+    # per class: matched frustums, and per kind (scan, filled) the in-box shares and the range offsets
+    acc: dict[str, dict] = {}
     for i, (cls, fid) in enumerate(zip(types, frame_ids)):
         labels = gt.get(int(fid))
         if labels is None:
@@ -149,20 +151,14 @@ def frustum_box_purity(points_rect: np.ndarray, from_sparse: np.ndarray, types: 
                                  labels.rotation_y[j])[0]
         near = np.hypot(pts[:, 0] - loc[0], pts[:, 2] - loc[2]) < 1.0
         offset = np.hypot(pts[:, 0], pts[:, 2]) - np.hypot(loc[0], loc[2])
-        row = acc.setdefault(str(cls), [[], [], [], [], []])
-        row[4].append(1.0)
-        for k, sel in enumerate((scan, ~scan)):
+        row = acc.setdefault(str(cls), {"frustums": 0, "scan": ([], []), "fill": ([], [])})
+        row["frustums"] += 1
+        for kind, sel in (("scan", scan), ("fill", ~scan)):
             if sel.any():
-                row[k].append(float(inside[sel].mean()))
+                row[kind][0].append(float(inside[sel].mean()))
             if (sel & near).any():
-                row[2 + k].append(float(np.median(offset[sel & near])))
-
-    def mean(v):
-        return float(np.mean(v)) if v else None
-
-    def median(v):
-        return float(np.median(v)) if v else None
-
-    return {c: {"frustums": len(r[4]), "scan_in_box": mean(r[0]), "fill_in_box": mean(r[1]),
-                "scan_range_offset_m": median(r[2]), "fill_range_offset_m": median(r[3])}
-            for c, r in sorted(acc.items())}
+                row[kind][1].append(float(np.median(offset[sel & near])))
+    return {c: {"frustums": row["frustums"],
+                **{f"{kind}_in_box": _mean_or_none(row[kind][0]) for kind in ("scan", "fill")},
+                **{f"{kind}_range_offset_m": _median_or_none(row[kind][1]) for kind in ("scan", "fill")}}
+            for c, row in sorted(acc.items())}

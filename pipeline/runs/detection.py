@@ -782,11 +782,13 @@ def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: s
     delta_objs = {n: bootstrap(n, "sparse") for n in inputs if n != "sparse"} if "sparse" in inputs else {}
     pp = bootstrap("dense_pp", "dense") if {"dense", "dense_pp"} <= set(inputs) else None
     claims = paper_claims(delta_objs, pp)
-    fill = {n: frustums(n, detectors[n][0].model.n_points).depth_fill() for n in inputs}
-    # where the scan's and the filled points lie against the object each frustum was cut for
+    # which frustums got depth-map points, and where the scan's and the filled points lie against the object
+    # each frustum was cut for
     gt_by_id = dict(zip(ids_int, gts))
+    fill = {}
     for n in inputs:
         fs = frustums(n, detectors[n][0].model.n_points)
+        fill[n] = fs.depth_fill()
         purity = frustum_box_purity(fs.points_rect, fs.from_sparse, fs.types, fs.box2d, fs.frame_ids, gt_by_id)
         for c, v in purity.items():
             if c in fill[n]:

@@ -34,12 +34,11 @@ def test_holdout_curves_written_as_csv_and_figure(tmp_path):
 def test_the_shipped_curves_are_the_shipped_detectors():
     """pipeline/weights/detection/holdout_curves.csv is what run detection writes for the shipped detectors: the
     histories their checkpoints carry (so it cannot drift from the weights beside it)."""
+    from pipeline.config.detection import DETECTION_INPUTS
     from pipeline.torchutil import load_checkpoint
 
-    inputs = [d.name for d in sorted(WEIGHTS.iterdir()) if d.is_dir()]
-    order = ["sparse", "dense", "dense_pp", "pseudo", "dcu"]
     metas = {n: [load_checkpoint(p)["meta"] for p in sorted((WEIGHTS / n).glob("seed*.pt"))]
-             for n in sorted(inputs, key=order.index)}
+             for n in DETECTION_INPUTS if (WEIGHTS / n).is_dir()}
     rows = holdout_curve_rows(metas)
     shipped = list(csv.DictReader(io.StringIO((WEIGHTS / "holdout_curves.csv").read_text())))
     assert len(shipped) == len(rows) and {r["input"] for r in shipped} == set(metas)
