@@ -22,7 +22,11 @@ Augmentation (per sample, per epoch; F-PointNet's two): *flip* with probability 
 (points and box centre x -> -x, heading -> pi - heading); *shift* moves points and centre along the frustum axis by
 ``d * clip(N(0, shift_sigma), -shift_max, shift_max)``, d the centre's distance in x-z. (F-PointNet's code writes
 the clip bounds as ``0.8 d .. 1.2 d``, which turns almost every shift into +0.8 d; this is the intended
-zero-mean version.)
+zero-mean version.) A third, for depth inputs, *fill dropout*: with probability ``fill_dropout`` a frustum that
+holds depth-map points and at least ``fill_dropout_min_points`` scan points is shown as the scan alone would give it
+(its scan points, drawn up to N as :func:`detection.frustum.sample_indices` draws them, their seg labels with
+them), so that a detector trained on filled frustums also reads the scan's own; frustums of the scan alone are
+never changed.
 
 Optimiser: Adam, learning rate ``lr`` halved (``lr_decay``) every ``decay_every`` epochs, floored at ``min_lr``.
 Checkpoints (``last.pt``, atomically, every epoch; :mod:`pipeline.torchutil`'s format with this module's ``meta``)
@@ -52,7 +56,7 @@ import numpy as np
 import torch
 
 from detection.boxes import DETECT_CLASSES, MEAN_SIZE_LWH, angle_to_class, class_to_angle, encode_boxes, one_hot
-from detection.frustum import FrustumSet
+from detection.frustum import FrustumSet, sample_indices
 from detection.losses import LossWeights, Targets, fpointnet_loss
 from detection.model import FPointNetV1
 from detection.sampling import batches, epoch_order, rank_slice
@@ -95,6 +99,8 @@ class TrainConfig:
     min_epochs: int = 1
     smooth: int = 1
     stop_on: str = "box_error"
+    fill_dropout: float = 0.0
+    fill_dropout_min_points: int = 5
 
     def lr_at(self, epoch: int) -> float:
         """Learning rate of (0-based) ``epoch``."""
@@ -109,7 +115,7 @@ class TrainConfig:
 # ``num_workers`` (kept for the config's sake: batches are cut from memory).
 TRAIN_KEYS = ("width", "n_points", "n_object_points", "batch_size", "lr", "lr_decay", "decay_every", "min_lr",
               "weight_decay", "flip", "shift", "shift_sigma", "shift_max", "dropout", "seed", "classes",
-              "class_balance", "bn_recompute", "ema_decay")
+              "class_balance", "bn_recompute", "ema_decay", "fill_dropout", "fill_dropout_min_points")
 
 
 def frustum_digest(frustums: FrustumSet) -> str:
@@ -155,6 +161,7 @@ class FrustumDataset:
         self.points = torch.from_numpy(np.ascontiguousarray(frustums.points_frustum(), dtype=np.float32))
         self.one_hot = torch.from_numpy(np.asarray(one_hot(list(frustums.types), classes), dtype=np.float32))
         self.seg = torch.from_numpy(frustums.seg_label.astype(np.int64))
+        self.from_sparse = np.asarray(frustums.from_sparse, bool)
         self.center = torch.from_numpy(targets.center.astype(np.float32))
         self.heading = class_to_angle(targets.heading_class, targets.heading_residual, wrap=False)
         self.size_class = torch.from_numpy(targets.size_class.astype(np.int64))
@@ -180,13 +187,38 @@ class FrustumDataset:
         return (flip[pos] if self.cfg.flip else np.zeros(pos.size, bool)), \
             (shift[pos] if self.cfg.shift else np.zeros(pos.size))
 
+    def _scan_only(self, indices: np.ndarray, positions: np.ndarray) -> list[tuple[int, np.ndarray]]:
+        """Fill dropout of a batch: (row in the batch, N point indices of that sample's scan points) for every
+        sample shown scan-only this epoch. Drawn from (seed, epoch, position), so reproducible on any rank."""
+        p, k = self.cfg.fill_dropout, self.cfg.fill_dropout_min_points
+        out: list[tuple[int, np.ndarray]] = []
+        if p <= 0:
+            return out
+        n = self.points.shape[1]
+        for row, (i, q) in enumerate(zip(np.asarray(indices), np.asarray(positions))):
+            scan = np.flatnonzero(self.from_sparse[i])
+            if scan.size == n or scan.size < k:  # nothing filled, or too few scan points to stand alone
+                continue
+            rng = np.random.default_rng([self.cfg.seed, self.epoch, 15485863, int(q)])
+            if rng.random() < p:
+                out.append((row, scan[sample_indices(scan.size, n, rng)]))
+        return out
+
     def batch(self, indices: np.ndarray, positions: Optional[np.ndarray] = None) -> dict[str, torch.Tensor]:
         """The samples ``indices`` (B,) at epoch ``positions`` (default: the indices) as batched tensors."""
         idx = torch.as_tensor(np.asarray(indices, dtype=np.int64))
         pts = self.points[idx].clone()
+        seg = self.seg[idx]
         centre = self.center[idx].clone()
         heading = self.heading[idx.numpy()].copy()
         if self.augment:
+            dropped = self._scan_only(idx.numpy(), indices if positions is None else positions)
+            if dropped:
+                seg = seg.clone()
+                for row, keep in dropped:
+                    k = torch.from_numpy(keep)
+                    pts[row] = self.points[idx[row]][k]
+                    seg[row] = self.seg[idx[row]][k]
             flip, shift = self._augmentation(indices if positions is None else positions)
             f = torch.from_numpy(flip)
             sign = torch.where(f, -1.0, 1.0)
@@ -198,7 +230,7 @@ class FrustumDataset:
             pts[..., 2] += s[:, None]
             centre[:, 2] += s
         hcls, hres = angle_to_class(heading)
-        return {"points": pts, "one_hot": self.one_hot[idx], "mask_label": self.seg[idx], "center": centre,
+        return {"points": pts, "one_hot": self.one_hot[idx], "mask_label": seg, "center": centre,
                 "heading_class": torch.from_numpy(hcls), "heading_residual": torch.from_numpy(hres.astype(np.float32)),
                 "size_class": self.size_class[idx], "size_residual": self.size_residual[idx]}
 

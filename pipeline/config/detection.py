@@ -54,6 +54,9 @@ class DetectionConfig:
     min_points: int = field(default=5, metadata={"min": 1})
     max_train_frames: Optional[int] = field(default=None, metadata={"min": 1})
     class_balance: float = field(default=0.5, metadata={"min": 0, "max": 1})
+    # depth inputs: the probability that a training frustum is shown scan-only (detection.train, "fill dropout";
+    # at least min_points scan points); no effect on the scan's own frustums
+    fill_dropout: float = field(default=0.0, metadata={"min": 0, "max": 1})
     holdout_frames: int = field(default=50, metadata={"min": 0})
     patience: int = field(default=4, metadata={"min": 0})
     min_delta: float = field(default=0.01, metadata={"min": 0, "max": 0.5})

@@ -317,13 +317,14 @@ def train_config(dc: DetectionConfig, seed: int):
                        min_lr=dc.min_lr, weight_decay=dc.weight_decay, flip=dc.flip, shift=dc.shift,
                        dropout=dc.dropout, seed=int(seed), device=dc.device, classes=CLASSES,
                        class_balance=dc.class_balance, patience=dc.patience, min_delta=dc.min_delta,
-                       min_epochs=dc.min_epochs, smooth=dc.smooth_epochs, stop_on=dc.stop_on)
+                       min_epochs=dc.min_epochs, smooth=dc.smooth_epochs, stop_on=dc.stop_on,
+                       fill_dropout=dc.fill_dropout, fill_dropout_min_points=dc.min_points)
 
 
 TRAIN_KEYS = ("width", "n_points", "m_points", "epochs", "batch_size", "lr", "lr_decay", "decay_every", "min_lr",
               "weight_decay", "flip", "shift", "dropout", "jitter", "augment_per_box", "min_box_height_px",
               "max_train_frames", "seed", "dense_policy", "class_balance", "holdout_frames", "patience",
-              "min_delta", "min_epochs", "smooth_epochs", "stop_on")
+              "min_delta", "min_epochs", "smooth_epochs", "stop_on", "fill_dropout", "min_points")
 """The detection keys a training stage depends on (the training seed enters as the stage's extra)."""
 
 

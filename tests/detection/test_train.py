@@ -3,6 +3,7 @@ the same settings, the global batch, the `train detection` arguments."""
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 
 import numpy as np
@@ -75,6 +76,48 @@ def test_flip_and_shift_keep_box_and_points_together(rng):
         d = np.linalg.norm(got[:, None, :] - want[None, :, :], axis=2).min(axis=1)
         assert np.all(d < 1e-4)
     assert 0 < flipped < len(fs)
+
+
+def test_fill_dropout_shows_filled_frustums_as_the_scan_alone(rng):
+    """fill_dropout 1: every frustum with depth-map points and >= fill_dropout_min_points scan points becomes its
+    scan points (each at least once, drawn up to N) with their own seg labels; the rest are untouched."""
+    fs = _labelled_set(rng, f=24, n=64)
+    n = fs.n_points
+    scan_counts = np.array([64, 3, 10, 40] * 6)  # all scan, too few to stand alone, few, most
+    from_sparse = np.arange(n)[None, :] < scan_counts[:, None]
+    pts = fs.points_rect.copy()
+    pts[..., 3] = np.arange(n) / n  # the intensity channel carries each point's index
+    seg = (np.arange(n)[None, :] % 3 == 0).astype(np.uint8).repeat(len(fs), 0)
+    fs = dataclasses.replace(fs, points_rect=pts, from_sparse=from_sparse, seg_label=seg)
+    cfg = TrainConfig(n_points=n, flip=False, shift=False, fill_dropout=1.0, fill_dropout_min_points=5)
+    plain = FrustumDataset(fs, augment=False, cfg=cfg)
+    aug = FrustumDataset(fs, augment=True, cfg=cfg)
+    b = aug.batch(np.arange(len(fs)))
+    ref = plain.batch(np.arange(len(fs)))
+    for i, s in enumerate(scan_counts):
+        ids = np.rint(b["points"][i, :, 3].numpy() * n).astype(int)
+        if s in (64, 3):
+            assert torch.equal(b["points"][i], ref["points"][i]) and torch.equal(b["mask_label"][i], ref["mask_label"][i])
+            continue
+        assert ids.max() < s and set(ids) == set(range(s))  # scan points only, every one of them
+        np.testing.assert_array_equal(b["mask_label"][i].numpy(), (ids % 3 == 0).astype(int))
+        # each point keeps its coordinates: the row is a gather of the plain row
+        np.testing.assert_array_equal(b["points"][i].numpy(), ref["points"][i].numpy()[ids])
+    # a share p of the eligible frustums, drawn anew each epoch
+    half = FrustumDataset(fs, augment=True, cfg=dataclasses.replace(cfg, fill_dropout=0.5))
+    shown = []
+    for epoch in range(20):
+        half.set_epoch(epoch)
+        out = half.batch(np.arange(len(fs)))
+        shown.append([bool((out["points"][i, :, 3] < s / n - 1e-6).all()) for i, s in enumerate(scan_counts)
+                      if s in (10, 40)])
+    shown = np.array(shown)
+    assert 0.4 < shown.mean() < 0.6 and not (shown == shown[0]).all()
+    # the scan's own frustums (every point from the scan): fill dropout changes nothing
+    scan_only = FrustumDataset(_labelled_set(np.random.default_rng(3)), augment=True, cfg=cfg)
+    base = FrustumDataset(_labelled_set(np.random.default_rng(3)), augment=True, cfg=dataclasses.replace(cfg, fill_dropout=0.0))
+    for key, value in scan_only.batch(np.arange(24)).items():
+        assert torch.equal(value, base.batch(np.arange(24))[key]), key
 
 
 def test_training_checkpoints_and_resume(tmp_path, rng):
