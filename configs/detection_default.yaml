@@ -8,7 +8,8 @@
 # at least 16, at most 30 epochs), keeping the best epoch. Three training seeds per input: the report
 # gives mean +- std over them and paired-bootstrap intervals of the differences. These are also the defaults of
 # the detection section. Depth inputs take the paper's points: the scan's points first, filled up to N with
-# points of the depth map (dense_policy sparse_fill). The shipped weights
+# points of the depth map (dense_policy sparse_fill); in training, half of their frustums (fill_dropout 0.5) are
+# shown as the scan alone gives them, so that their detectors also read the scan's own frustums. The shipped weights
 # pipeline/weights/detection/<input>/seed<k>.pt were produced with (see pipeline/weights/README.md):
 #   OMP_NUM_THREADS=1 pipeline train detection --config configs/detection_default.yaml --input <input> --seed <k>
 # and `make run` evaluates them with: pipeline run detection --split val
@@ -20,6 +21,11 @@
 # network learnt that world's streets); with the 600 train frames of trainworlds 100 and 101 beside them
 # (850 frames, 12,905 frustums at 2 per box: 1.3 times the 9,853 of 5 per box on 250 frames) it is
 # 0.242 / 0.217 / 0.215 (held-out frames unchanged: the embedded world's last train drive).
+# Why fill dropout 0.5 (decided on the held-out drive only, by a rule written down before the last two trainings
+# ended; pipeline/weights/README.md): without it the depth inputs' detectors failed on the scan's own held-out
+# frustums (box error there dense 0.461 / 0.297 / 0.433, dense_pp 0.295 / 0.272 / 0.307; the sparse detectors'
+# 0.242 / 0.213 / 0.217); with it dense 0.318 / 0.249 / 0.223, dense_pp 0.216 / 0.265 / 0.177, while on their own
+# held-out frustums dense_pp keeps its mean (0.274 both ways) and dense moves 0.315 -> 0.335.
 name: detection_default
 data:
   synth_preset: default
@@ -41,6 +47,7 @@ detection:
   jitter: 0.1
   augment_per_box: 2
   class_balance: 0.5
+  fill_dropout: 0.5
   holdout_frames: 50
   patience: 4
   min_delta: 0.01

@@ -23,6 +23,7 @@ detection:
   jitter: 0.1
   augment_per_box: 2
   class_balance: 0.5
+  fill_dropout: 0.5
   holdout_frames: 50
   patience: 4
   min_delta: 0.01

@@ -204,3 +204,47 @@ def test_worlds_needs_the_embedded_default_and_world_seeds(tree, tmp_path, capsy
         assert main([*common, "--worlds", bad]) == 2
         err = error_lines(capsys)
         assert len(err) == 1 and "--worlds must list" in err[0]
+
+
+def test_the_detection_section_reaches_the_trainer():
+    """train_config passes the section's training values on (fill dropout with the extraction's min_points), and
+    every one of them is a stage key, so that changing it retrains."""
+    from dataclasses import fields
+
+    from pipeline.config import ExperimentConfig, load_config
+    from pipeline.runs.detection import TRAIN_KEYS, train_config
+
+    dc = load_config(ExperimentConfig, None, ["detection.fill_dropout=0.25", "detection.min_points=7",
+                                              "detection.class_balance=0.3", "detection.m_points=64"]).detection
+    tc = train_config(dc, seed=4)
+    assert (tc.fill_dropout, tc.fill_dropout_min_points, tc.class_balance, tc.n_object_points, tc.seed) == \
+        (0.25, 7, 0.3, 64, 4)
+    assert {"fill_dropout", "min_points"} <= set(TRAIN_KEYS) <= {f.name for f in fields(dc)}
+
+
+# what each shipped input's detectors were trained with beyond configs/detection_default.yaml, named by hand
+# (pipeline/weights/README.md): the dcu detectors predate fill dropout (and its keys); the sparse ones predate its
+# keys, which do nothing to frustums of the scan alone
+SHIPPED_DETECTOR_SETS = {"sparse": [], "dense": [], "dense_pp": [], "dcu": ["detection.fill_dropout=0"]}
+
+
+@pytest.mark.parametrize("name", sorted(SHIPPED_DETECTOR_SETS))
+def test_the_shipped_detectors_are_their_config(name):
+    from pathlib import Path
+
+    from detection.train import training_settings
+    from pipeline.config import ExperimentConfig, load_config
+    from pipeline.runs.detection import train_config
+    from pipeline.torchutil import load_checkpoint
+
+    repo = Path(__file__).resolve().parents[3]
+    dc = load_config(ExperimentConfig, repo / "configs" / "detection_default.yaml", SHIPPED_DETECTOR_SETS[name]).detection
+    files = sorted((repo / "pipeline" / "weights" / "detection" / name).glob("seed*.pt"))
+    assert [p.stem for p in files] == [f"seed{k}" for k in dc.seeds]
+    for seed, path in zip(dc.seeds, files):
+        got = load_checkpoint(path)["meta"]["train_settings"]
+        want = training_settings(train_config(dc, seed))
+        if "fill_dropout" not in got:  # trained before the key existed: without it, or on the scan alone
+            assert name == "sparse" or want["fill_dropout"] == 0.0
+            want = {k: v for k, v in want.items() if not k.startswith("fill_dropout")}
+        assert {k: v for k, v in got.items() if k != "frustums_sha256"} == want, path.name
