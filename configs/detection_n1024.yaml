@@ -4,6 +4,10 @@
 # depth-map points (the report's `fill`). About four times the CPU time of the default per epoch.
 #   OMP_NUM_THREADS=1 pipeline train detection --config configs/detection_n1024.yaml --input sparse --seed <k>
 #   pipeline run detection --config configs/detection_n1024.yaml --inputs sparse,dense_pp --weights DIR
+# Its training and frustum folders carry the same names as the default's under one --out (results/detection/train/
+# <input>/seed<k>, frustums/<split>/<input>): the two recipes evict each other's caches there (never reuse them:
+# the stage identities differ). Give it its own --out to keep both, at the price of its own depth maps.
+# Measured (session 15, one thread, beside another training on the 2 cores): about 190 s an epoch, 66 frustums/s.
 name: detection_n1024
 data:
   synth_preset: default
