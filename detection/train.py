@@ -208,17 +208,12 @@ class FrustumDataset:
         """The samples ``indices`` (B,) at epoch ``positions`` (default: the indices) as batched tensors."""
         idx = torch.as_tensor(np.asarray(indices, dtype=np.int64))
         pts = self.points[idx].clone()
-        seg = self.seg[idx]
+        seg = self.seg[idx]  # a copy (tensor indexing), like pts
         centre = self.center[idx].clone()
         heading = self.heading[idx.numpy()].copy()
         if self.augment:
-            dropped = self._scan_only(idx.numpy(), indices if positions is None else positions)
-            if dropped:
-                seg = seg.clone()
-                for row, keep in dropped:
-                    k = torch.from_numpy(keep)
-                    pts[row] = self.points[idx[row]][k]
-                    seg[row] = self.seg[idx[row]][k]
+            for row, keep in self._scan_only(idx.numpy(), indices if positions is None else positions):
+                pts[row], seg[row] = pts[row][keep], seg[row][keep]
             flip, shift = self._augmentation(indices if positions is None else positions)
             f = torch.from_numpy(flip)
             sign = torch.where(f, -1.0, 1.0)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+from dataclasses import fields
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,13 +12,16 @@ import torch
 
 from detection.export import read_shard
 from detection.model import FPointNetV1
-from detection.train import TrainConfig, save_checkpoint
+from detection.train import TrainConfig, save_checkpoint, training_settings
 from pipeline.cli import main
 from pipeline.completion.pseudo_depth import pseudo_depth
+from pipeline.config import ExperimentConfig, load_config
 from pipeline.eval.detection import evaluate_detection_dirs
 from pipeline.kitti.calib import read_object_calib
 from pipeline.kitti.files import read_depth_png, read_labels, read_png_info, read_rgb_detections, read_velodyne
 from pipeline.kitti.geometry import project_velo, sparse_depth_from_scan
+from pipeline.runs.detection import TRAIN_KEYS, train_config
+from pipeline.torchutil import load_checkpoint
 
 TINY = ["--set", "detection.width=0.125", "--set", "detection.n_points=64", "--set", "detection.m_points=32",
         "--set", "detection.seeds=[0]", "--set", "detection.holdout_frames=0", "--set", "detection.patience=0",
@@ -209,11 +214,6 @@ def test_worlds_needs_the_embedded_default_and_world_seeds(tree, tmp_path, capsy
 def test_the_detection_section_reaches_the_trainer():
     """train_config passes the section's training values on (fill dropout with the extraction's min_points), and
     every one of them is a stage key, so that changing it retrains."""
-    from dataclasses import fields
-
-    from pipeline.config import ExperimentConfig, load_config
-    from pipeline.runs.detection import TRAIN_KEYS, train_config
-
     dc = load_config(ExperimentConfig, None, ["detection.fill_dropout=0.25", "detection.min_points=7",
                                               "detection.class_balance=0.3", "detection.m_points=64"]).detection
     tc = train_config(dc, seed=4)
@@ -230,13 +230,6 @@ SHIPPED_DETECTOR_SETS = {"sparse": [], "dense": [], "dense_pp": [], "dcu": ["det
 
 @pytest.mark.parametrize("name", sorted(SHIPPED_DETECTOR_SETS))
 def test_the_shipped_detectors_are_their_config(name):
-    from pathlib import Path
-
-    from detection.train import training_settings
-    from pipeline.config import ExperimentConfig, load_config
-    from pipeline.runs.detection import train_config
-    from pipeline.torchutil import load_checkpoint
-
     repo = Path(__file__).resolve().parents[3]
     dc = load_config(ExperimentConfig, repo / "configs" / "detection_default.yaml", SHIPPED_DETECTOR_SETS[name]).detection
     files = sorted((repo / "pipeline" / "weights" / "detection" / name).glob("seed*.pt"))
