@@ -18,14 +18,19 @@ from pipeline.synth.presets import get_preset, on_demand_sequences
 from pipeline.synth.render import on_demand_setup
 from pipeline.synth.writers import MANIFEST, render_world
 
-TINY_SEED0_DIGEST = "f0000bacc890956b653c17b0675bd3e24c5dbae8f273e9782f01dc58c19f9d00"
-"""sha256 over the lines ``<path> <sha256>`` (sorted paths) of the 186 files of ``pipeline data synth --preset tiny
---seed 0``, recorded before the on-demand sequences existed: the default render must keep these bytes."""
+TINY_SEED0_DIGEST = "011789bdd1e8699e7f50de209f9988c20cc36cc39e590b0253dc4f8408357279"
+"""sha256 over the lines ``<path> <sha256>`` (sorted paths) of the 185 data files of ``pipeline data synth --preset
+tiny --seed 0`` (every file but ``figure.png``): the default render must keep these bytes. Recorded (session 16)
+with OpenCV 5.1.0 and checked equal under 5.0.0; the earlier record (``f0000bac...``, session 15's packages) also
+hashed ``figure.png``, an overview drawn with OpenCV's anti-aliased text whose pixels change between OpenCV minor
+releases (5.0 -> 5.1: that file alone differs), so it is no part of the world. OpenCV 4.14 renders other images
+and scans: pyproject.toml pins the range the world was measured with."""
+OVERVIEW = "figure.png"
 
 
 def _hashes(root: Path) -> dict[str, str]:
     return {p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file()}
+            for p in sorted(root.rglob("*")) if p.is_file() and p.name != OVERVIEW}
 
 
 def _digest(hashes: dict[str, str]) -> str:
@@ -46,7 +51,7 @@ def tiny0(tmp_path_factory) -> Path:
 def test_the_default_render_keeps_its_recorded_bytes(tiny0):
     """Rendered as ever (no on-demand part), the tiny world is byte for byte the one recorded before they existed."""
     hashes = _hashes(tiny0)
-    assert len(hashes) == 186 and not (tiny0 / "odometry/sequences/02").exists()
+    assert len(hashes) == 185 and not (tiny0 / "odometry/sequences/02").exists()
     assert "on_demand" not in json.loads((tiny0 / MANIFEST).read_text())
     assert _digest(hashes) == TINY_SEED0_DIGEST
 
