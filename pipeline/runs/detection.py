@@ -555,13 +555,24 @@ def detector_files(name: str, weights_dir: Path, cfg: DetectionConfig) -> list[P
     return [single]
 
 
-def load_detectors(name: str, weights_dir: Path, cfg: DetectionConfig, device: str) -> list[Detector]:
-    """Every detector of input ``name`` (:func:`detector_files`), in eval mode on ``device``."""
+def present_detector_files(name: str, weights_dir: Path) -> list[Path]:
+    """The checkpoints of input ``name`` that ``weights_dir`` holds, whatever their seeds: every
+    ``<name>/seed<k>.pt`` in seed order, else ``<name>.pt``; empty when there is neither."""
+    seeded = [(int(p.stem[4:]), p) for p in (weights_dir / name).glob("seed*.pt") if p.stem[4:].isdigit()]
+    if seeded:
+        return [p for _, p in sorted(seeded)]
+    single = weights_dir / f"{name}.pt"
+    return [single] if single.is_file() else []
+
+
+def load_detectors(name: str, weights_dir: Path, cfg: DetectionConfig, device: str,
+                   paths: Optional[Sequence[Path]] = None) -> list[Detector]:
+    """Every detector of input ``name`` (``paths``, default :func:`detector_files`), in eval mode on ``device``."""
     from detection.train import load_model
     from pipeline.torchutil import device_for
 
     out = []
-    for path in detector_files(name, weights_dir, cfg):
+    for path in (detector_files(name, weights_dir, cfg) if paths is None else paths):
         model, meta = load_model(path, CLASSES, map_location=device_for(device))
         extra = dict(meta.get("extra", {}))
         src_pol = input_source(name, cfg)
@@ -612,24 +623,29 @@ def _mean_objects(per_seed: list[dict]) -> dict:
 
 def n_study_block(cfg: ExperimentConfig, inputs: Sequence[str], detectors: Mapping[str, list[Detector]],
                   seeded: Mapping, stats: Mapping, fill: Mapping, gts: list, ids_int: list[int],
-                  frustums: Callable) -> Optional[dict]:
+                  frustums: Callable, shipped: bool = True) -> Optional[dict]:
     """The N study of ``run detection``: the sparse / dense_pp detectors of ``detection.n_study_weights`` (default
-    the shipped ``pipeline/weights/detection_n1024``) on their own frustums at their N, beside this run's
-    detectors, with the paired bootstrap of AP_3D(their N) - AP_3D(this run's N). None when there are none."""
+    the shipped ``pipeline/weights/detection_n1024``; every seed it holds, :func:`present_detector_files`, which
+    need not be this run's ``detection.seeds``) on their own frustums at their N, beside this run's detectors,
+    with the paired bootstrap of AP_3D(their N) - AP_3D(this run's N). None when there are none, and, without
+    ``detection.n_study_weights``, when this run's detectors are not the shipped ones (``shipped`` False: trained
+    here or given with ``--weights``), which the shipped N-study detectors were not trained beside."""
     from detection.infer import labels_by_frame, predict
     from pipeline.eval.ap_bootstrap import paired_bootstrap
     from pipeline.eval.detection import evaluate_detection, frame_ap_statistics
     from pipeline.runs.detection_report import SeededAP
 
     dc = cfg.detection
+    if not (dc.n_study_weights or shipped):
+        return None
     study_dir = Path(dc.n_study_weights) if dc.n_study_weights else DEFAULT_N_STUDY_DIR
-    study = [n for n in ("sparse", "dense_pp") if n in inputs and ((study_dir / n).is_dir()
-                                                                  or (study_dir / f"{n}.pt").is_file())]
+    study = {n: present_detector_files(n, study_dir) for n in ("sparse", "dense_pp") if n in inputs}
+    study = {n: paths for n, paths in study.items() if paths}
     if not (dc.n_study and study):
         return None
-    out: dict = {"weights": str(study_dir), "inputs": {}, "deltas": {}, "fill": {}}
-    for name in study:
-        other = load_detectors(name, study_dir, dc, dc.device)
+    out: dict = {"weights": str(study_dir), "inputs": {}, "deltas": {}, "fill": {}, "seeds": {}}
+    for name, paths in study.items():
+        other = load_detectors(name, study_dir, dc, dc.device, paths)
         n_big, n_small = other[0].model.n_points, detectors[name][0].model.n_points
         if n_big == n_small:
             log.info("N study skipped for %s: its detectors in %s have this run's N (%d)", name, study_dir, n_big)
@@ -650,6 +666,7 @@ def n_study_block(cfg: ExperimentConfig, inputs: Sequence[str], detectors: Mappi
                                  resample_seeds=True)
         out["deltas"][name] = {"n_points": [n_small, n_big], **{c: b.to_json() for c, b in delta.items()}}
         out["fill"][name] = {str(n_small): fill[name], str(n_big): fs.depth_fill()}
+        out["seeds"][name] = {str(n_small): seeded[name].seeds, str(n_big): big.seeds}
     return out if out["inputs"] else None
 
 
@@ -796,7 +813,8 @@ def run_detection(cfg: ExperimentConfig, src: DataSource, out: Path, *, split: s
                 fill[n][c].update({"matched_frustums": v.pop("frustums"), **v})
     objects = {n: {c: _mean_objects([match_objects(gts, df, c).summary() for df in own[n]]) for c in CLASSES}
                for n in inputs}
-    n_study = n_study_block(cfg, inputs, detectors, seeded, stats, fill, gts, ids_int, frustums)
+    shipped = not train_first and wdir.resolve() == DEFAULT_WEIGHTS_DIR.resolve()
+    n_study = n_study_block(cfg, inputs, detectors, seeded, stats, fill, gts, ids_int, frustums, shipped=shipped)
     d2_frames = detections_as_labels(dets, ids_int)
     d2 = evaluate_detection(gts, d2_frames, CLASSES)
     detector_2d = {c: ap_block(d2)[c].ap_2d for c in CLASSES}

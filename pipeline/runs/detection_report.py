@@ -463,19 +463,22 @@ def _protocol_sections(summary: DetectionSummary) -> list[str]:
             (n_a, a), (n_b, b) = per_n.items()
             d = summary.n_study["deltas"][name]
             fill = summary.n_study["fill"][name]
+            seeds = summary.n_study.get("seeds", {}).get(name, {})
             for c in CLASSES:
                 delta = d[c]
                 rows.append([f"`{name}`", c, _pm(a[c]["3d"][mod], a[c]["3d_std"][mod], 2),
                              _pm(b[c]["3d"][mod], b[c]["3d_std"][mod], 2),
+                             " / ".join(str(seeds.get(n, "?")) for n in (n_a, n_b)),
                              "n/a" if delta["delta"][mod] is None else
                              f"{delta['delta'][mod]:+.2f} [{delta['ci95'][mod][0]:+.2f}, {delta['ci95'][mod][1]:+.2f}]",
                              _pct(fill[n_a].get(c, {}).get("received_share")),
                              _pct(fill[n_b].get(c, {}).get("received_share"))])
         lines += ["", "## N study: moderate AP_3D at N = " + " vs N = ".join(next(iter(
             summary.n_study["inputs"].values())).keys()) + " frustum points", "",
-            "Detectors trained and evaluated at the paper's N = 1024 (M = 512) beside the default's; the interval "
-            "is the paired bootstrap of the difference (larger N minus default).", "",
-            markdown_table(["input", "class", "default N", "N = 1024", "difference [95 %]",
+            "Detectors trained and evaluated at the paper's N = 1024 (M = 512) beside the default's, mean +- std "
+            "over the training seeds each N has; the interval is the paired bootstrap of the difference (larger N "
+            "minus default; frames resampled, and seeds with them).", "",
+            markdown_table(["input", "class", "default N", "N = 1024", "seeds (default / 1024)", "difference [95 %]",
                             "frustums with depth-map points (default N)", "(N = 1024)"], rows), *_d2_line(summary)]
     if summary.fill:
         def offsets(v):

@@ -175,7 +175,7 @@ def test_seeds_and_the_n_study_in_the_summary(tree, tmp_path):
     weights, study = tmp_path / "w", tmp_path / "n96"
     for k in (0, 1):
         _tiny_checkpoint(weights / "sparse" / f"seed{k}.pt", seed=k)
-        _tiny_checkpoint(study / "sparse" / f"seed{k}.pt", n_points=96, seed=10 + k)
+    _tiny_checkpoint(study / "sparse" / "seed5.pt", n_points=96, seed=15)  # the study's own seeds, not the run's
     out = tmp_path / "o"
     assert main(["run", "detection", "--inputs", "sparse", "--data", str(tree), "--out", str(out), "--weights",
                  str(weights), *TINY, "--set", "detection.seeds=[0,1]", "--set",
@@ -187,10 +187,13 @@ def test_seeds_and_the_n_study_in_the_summary(tree, tmp_path):
     # the N study: the N = 96 detectors on their own N = 96 frustums (a cache beside the N = 64 one)
     assert list(s["n_study"]["inputs"]["sparse"]) == ["64", "96"]
     assert s["n_study"]["deltas"]["sparse"]["n_points"] == [64, 96]
+    assert s["n_study"]["seeds"]["sparse"] == {"64": 2, "96": 1}
+    assert s["n_study"]["inputs"]["sparse"]["96"]["Car"]["3d_std"][1:] == [0.0, 0.0]  # one seed: no spread
     assert (out / "detection" / "frustums" / "val" / "sparse_n96" / "val_sparse.npz").is_file()
     assert (out / "detection" / "frustums" / "val" / "sparse" / "val_sparse.npz").is_file()
     md = (out / "detection" / "val" / "summary.md").read_text()
     assert "## N study" in md and "Detectors per input (training seeds): 2" in md
+    assert "| 2 / 1 |" in md  # the seeds each N has
     # a seed the folder lacks: one line naming the file
     with pytest.raises(Exception) as e:
         from pipeline.config.detection import DetectionConfig
@@ -228,13 +231,23 @@ def test_the_detection_section_reaches_the_trainer():
 SHIPPED_DETECTOR_SETS = {"sparse": [], "dense": [], "dense_pp": [], "dcu": ["detection.fill_dropout=0"]}
 
 
-@pytest.mark.parametrize("name", sorted(SHIPPED_DETECTOR_SETS))
-def test_the_shipped_detectors_are_their_config(name):
+# the N study's shipped detectors (pipeline/weights/detection_n1024): every seed trained so far, of configs/detection_n1024.yaml
+SHIPPED_N_STUDY_INPUTS = ("sparse", "dense_pp")
+
+
+@pytest.mark.parametrize("folder,config,name", [("detection", "detection_default.yaml", n)
+                                                for n in sorted(SHIPPED_DETECTOR_SETS)]
+                         + [("detection_n1024", "detection_n1024.yaml", n) for n in SHIPPED_N_STUDY_INPUTS])
+def test_the_shipped_detectors_are_their_config(folder, config, name):
     repo = Path(__file__).resolve().parents[3]
-    dc = load_config(ExperimentConfig, repo / "configs" / "detection_default.yaml", SHIPPED_DETECTOR_SETS[name]).detection
-    files = sorted((repo / "pipeline" / "weights" / "detection" / name).glob("seed*.pt"))
-    assert [p.stem for p in files] == [f"seed{k}" for k in dc.seeds]
-    for seed, path in zip(dc.seeds, files):
+    dc = load_config(ExperimentConfig, repo / "configs" / config, SHIPPED_DETECTOR_SETS[name]).detection
+    files = sorted((repo / "pipeline" / "weights" / folder / name).glob("seed*.pt"))
+    seeds = [int(p.stem[4:]) for p in files]
+    if folder == "detection":  # the comparison's detectors: exactly the config's seeds
+        assert seeds == list(dc.seeds)
+    else:  # the N study's: some of them (it reads every seed present), the first first
+        assert seeds and seeds == list(dc.seeds[:len(seeds)])
+    for seed, path in zip(seeds, files):
         got = load_checkpoint(path)["meta"]["train_settings"]
         want = training_settings(train_config(dc, seed))
         if "fill_dropout" not in got:  # trained before the key existed: without it, or on the scan alone
