@@ -7,7 +7,9 @@
 # Its training and frustum folders carry the same names as the default's under one --out (results/detection/train/
 # <input>/seed<k>, frustums/<split>/<input>): the two recipes evict each other's caches there (never reuse them:
 # the stage identities differ). Give it its own --out to keep both, at the price of its own depth maps.
-# Measured (session 15, one thread, beside another training on the 2 cores): about 190 s an epoch, 66 frustums/s.
+# Measured (sessions 15-16, one thread, beside another training on the 2 cores): 110-265 s an epoch (about 66-116
+# frustums/s), 47-68 minutes a detector. The shipped ones: pipeline/weights/detection_n1024/<input>/seed<k>.pt,
+# scored by `run detection` beside the default detectors (its N study; pipeline/weights/README.md).
 name: detection_n1024
 data:
   synth_preset: default
