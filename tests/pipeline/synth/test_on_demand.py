@@ -14,6 +14,7 @@ import pytest
 from pipeline.errors import DataError
 from pipeline.kitti import files as kfiles
 from pipeline.synth import writers
+from pipeline.synth.figure import FIGURE
 from pipeline.synth.presets import get_preset, on_demand_sequences
 from pipeline.synth.render import on_demand_setup
 from pipeline.synth.writers import MANIFEST, render_world
@@ -25,12 +26,11 @@ with OpenCV 5.1.0 and checked equal under 5.0.0; the earlier record (``f0000bac.
 hashed ``figure.png``, an overview drawn with OpenCV's anti-aliased text whose pixels change between OpenCV minor
 releases (5.0 -> 5.1: that file alone differs), so it is no part of the world. OpenCV 4.14 renders other images
 and scans: pyproject.toml pins the range the world was measured with."""
-OVERVIEW = "figure.png"
 
 
 def _hashes(root: Path) -> dict[str, str]:
     return {p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file() and p.name != OVERVIEW}
+            for p in sorted(root.rglob("*")) if p.is_file() and p.name != FIGURE}
 
 
 def _digest(hashes: dict[str, str]) -> str:
